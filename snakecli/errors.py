@@ -1,0 +1,88 @@
+"""The error tree of ``snake``.
+
+Every failure a user can cause or meet is one of these; the CLI turns each into one
+clear line and an exit code (``snakecli.cli.app.EXIT_CODES``)::
+
+    SnakeError
+     +-- InputError            bad user input (files, options)
+     |    +-- ProfileError     robot profile YAML: file, key, problem, what is allowed
+     |    +-- PathError        path CSV: file, line, problem
+     |    +-- TrialFormatError an MCAP file that is not what TRIAL_FORMAT.md says
+     |    +-- TrackerFormatError a tracker export that cannot be read
+     +-- PlanningError
+     |    +-- Unreachable      IK cannot reach a sample (joint limit, singular, no convergence)
+     |    +-- LimitViolation   a trial exceeds a speed/acceleration/range limit
+     +-- HardwareError
+          +-- BusError         CAN interface could not be opened / bus-off
+          +-- DriveFault       a drive reported a fault, EMCY, or stopped answering
+          +-- StreamAborted    streaming stopped on purpose (fault elsewhere, Ctrl-C)
+"""
+
+from __future__ import annotations
+
+
+class SnakeError(Exception):
+    """Root of all errors ``snake`` raises on purpose."""
+
+
+class InputError(SnakeError):
+    """Bad input from the user: a file or an option."""
+
+
+class ProfileError(InputError):
+    """A robot profile is missing a key, has a wrong type or a value out of range."""
+
+
+class PathError(InputError):
+    """A path CSV is malformed or describes an impossible path."""
+
+
+class TrialFormatError(InputError):
+    """An MCAP file does not follow the trial-file contract."""
+
+
+class TrackerFormatError(InputError):
+    """A laser-tracker export cannot be read."""
+
+
+class PlanningError(SnakeError):
+    """A plan cannot be made."""
+
+
+class Unreachable(PlanningError):
+    """Inverse kinematics cannot reach a sample.
+
+    Attributes: ``sample`` (index), ``point`` (xyz mm), ``reason``
+    (``joint limit``, ``singular`` or ``not converged``).
+    """
+
+    def __init__(self, message: str, *, sample: int | None = None, point=None, reason: str = ""):
+        super().__init__(message)
+        self.sample = sample
+        self.point = point
+        self.reason = reason
+
+
+class LimitViolation(PlanningError):
+    """A trial exceeds a limit (motor speed, acceleration, record range)."""
+
+
+class HardwareError(SnakeError):
+    """Something on the bus or in a drive went wrong."""
+
+
+class BusError(HardwareError):
+    """The CAN interface cannot be opened or went bus-off."""
+
+
+class DriveFault(HardwareError):
+    """A drive reported a fault or stopped answering. ``node`` and ``code`` say which and why."""
+
+    def __init__(self, message: str, *, node: int | None = None, code: int | None = None):
+        super().__init__(message)
+        self.node = node
+        self.code = code
+
+
+class StreamAborted(HardwareError):
+    """Streaming was stopped on purpose (Ctrl-C or a fault); all axes were stopped."""

@@ -1,0 +1,259 @@
+"""MCAP trial files: one writer wrapper and one reader, as ``TRIAL_FORMAT.md`` says.
+
+Every file ``snake`` writes goes through :class:`TrialWriter` (header profile ``snake``,
+JSON messages with ``jsonschema`` schemas, a ``snake`` metadata record, chunk indexes and a
+summary). It is a context manager whose ``finish()`` always runs:
+
+* ``atomic=True`` (plans, simulations, measurements): the file is written under a temporary
+  name beside the target and moved into place only on success; on an exception nothing is
+  left behind and an existing file of the same name is untouched.
+* ``atomic=False`` (stream logs): written in place as it happens with small chunks; on an
+  exception the file is still finished, so what was recorded stays readable.
+
+:func:`open_mcap` reads one back and checks the contract (:class:`~snakecli.errors.TrialFormatError`).
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import hashlib
+import json
+import os
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Iterator, Mapping
+
+from mcap.reader import make_reader
+from mcap.writer import CompressionType, Writer
+
+from snakecli import __version__
+from snakecli.errors import TrialFormatError
+
+FORMAT = "snake/1"
+PROFILE = "snake"
+KINDS = ("plan", "simulation", "stream", "measurement")
+
+
+def sha256_of(path: str | os.PathLike) -> str:
+    """Hex SHA-256 of a file's bytes (for ``source_sha256``)."""
+    h = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 20), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
+def utc_now_iso() -> str:
+    return _dt.datetime.now(_dt.timezone.utc).replace(microsecond=0).isoformat().replace("+00:00", "Z")
+
+
+def _json_default(obj: Any) -> Any:
+    # numpy scalars and arrays without importing numpy here
+    if hasattr(obj, "tolist"):
+        return obj.tolist()
+    if hasattr(obj, "item"):
+        return obj.item()
+    raise TypeError(f"not JSON serialisable: {type(obj).__name__}")
+
+
+def dumps(msg: Mapping[str, Any]) -> bytes:
+    return json.dumps(msg, separators=(",", ":"), default=_json_default, allow_nan=False).encode()
+
+
+class TrialWriter:
+    """Write one ``snake`` MCAP file.
+
+    >>> with TrialWriter("x.mcap", kind="plan", metadata={"method": "two-level"}) as w:  # doctest: +SKIP
+    ...     w.add_topic("/plan/task", "snake.plan.Task", TASK_SCHEMA)
+    ...     w.write("/plan/task", 0.0, {"t": 0.0, ...})
+
+    ``metadata`` values are converted to strings (dicts/lists to JSON). ``source`` names the
+    file this one was derived from; its SHA-256 goes into ``source_sha256``.
+    """
+
+    def __init__(
+        self,
+        path: str | os.PathLike,
+        *,
+        kind: str,
+        metadata: Mapping[str, Any] | None = None,
+        source: str | os.PathLike | None = None,
+        atomic: bool = True,
+        chunk_size: int = 1 << 20,
+    ) -> None:
+        if kind not in KINDS:
+            raise ValueError(f"kind must be one of {KINDS}, not {kind!r}")
+        self.path = Path(path)
+        self.kind = kind
+        self.atomic = atomic
+        self._meta: dict[str, str] = {
+            "format": FORMAT,
+            "kind": kind,
+            "created": utc_now_iso(),
+            "snakecli_version": __version__,
+        }
+        if source is not None:
+            self._meta["source_sha256"] = sha256_of(source)
+        for k, v in (metadata or {}).items():
+            self._meta[k] = v if isinstance(v, str) else json.dumps(v, default=_json_default)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        if atomic:
+            fd, tmp = tempfile.mkstemp(prefix=f".{self.path.name}.", suffix=".part", dir=self.path.parent)
+            self._fh = os.fdopen(fd, "wb")
+            self._tmp: Path | None = Path(tmp)
+        else:
+            self._fh = open(self.path, "wb")
+            self._tmp = None
+        self._writer = Writer(self._fh, chunk_size=chunk_size, compression=CompressionType.ZSTD)
+        self._writer.start(profile=PROFILE, library=f"snakecli {__version__}")
+        self._channels: dict[str, int] = {}
+        self._seq: dict[str, int] = {}
+        self._extra_meta: list[tuple[str, dict[str, str]]] = []
+        self._finished = False
+
+    # -- building -------------------------------------------------------------------------
+    def add_topic(self, topic: str, schema_name: str, schema: Mapping[str, Any]) -> int:
+        """Register a topic with its JSON schema (idempotent)."""
+        if topic in self._channels:
+            return self._channels[topic]
+        sid = self._writer.register_schema(
+            name=schema_name, encoding="jsonschema", data=json.dumps(schema).encode()
+        )
+        cid = self._writer.register_channel(topic=topic, message_encoding="json", schema_id=sid)
+        self._channels[topic] = cid
+        self._seq[topic] = 0
+        return cid
+
+    def write(self, topic: str, t: float, msg: Mapping[str, Any], *, log_time_ns: int | None = None) -> None:
+        """Write one message. ``log_time`` defaults to ``t`` in integer nanoseconds."""
+        ns = int(round(t * 1e9)) if log_time_ns is None else int(log_time_ns)
+        seq = self._seq[topic]
+        self._seq[topic] = seq + 1
+        self._writer.add_message(self._channels[topic], log_time=ns, data=dumps(msg), publish_time=ns, sequence=seq)
+
+    def write_raw(self, topic: str, log_time_ns: int, data: bytes) -> None:
+        """Write pre-encoded JSON bytes (hot loops that build many messages)."""
+        seq = self._seq[topic]
+        self._seq[topic] = seq + 1
+        self._writer.add_message(self._channels[topic], log_time=log_time_ns, data=data, publish_time=log_time_ns, sequence=seq)
+
+    def attach(self, name: str, media_type: str, data: bytes) -> None:
+        self._writer.add_attachment(create_time=0, log_time=0, name=name, media_type=media_type, data=data)
+
+    def set_metadata(self, key: str, value: Any) -> None:
+        """Add or change a key of the ``snake`` metadata record (written at finish)."""
+        self._meta[key] = value if isinstance(value, str) else json.dumps(value, default=_json_default)
+
+    def add_metadata(self, name: str, data: Mapping[str, Any]) -> None:
+        """Another metadata record (e.g. ``snake.summary``); values become strings."""
+        rec = {k: (v if isinstance(v, str) else json.dumps(v, default=_json_default)) for k, v in data.items()}
+        self._extra_meta.append((name, rec))
+
+    # -- finishing ------------------------------------------------------------------------
+    def finish(self, *, success: bool = True) -> None:
+        if self._finished:
+            return
+        self._finished = True
+        try:
+            self._writer.add_metadata("snake", self._meta)
+            for name, rec in self._extra_meta:
+                self._writer.add_metadata(name, rec)
+            self._writer.finish()
+        finally:
+            self._fh.close()
+        if self._tmp is not None:
+            if success:
+                os.replace(self._tmp, self.path)
+            else:
+                self._tmp.unlink(missing_ok=True)
+
+    def abort(self) -> None:
+        """Drop an atomic file (nothing is left); finish a non-atomic one."""
+        self.finish(success=not self.atomic)
+
+    def __enter__(self) -> "TrialWriter":
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        if exc_type is None:
+            self.finish(success=True)
+        else:
+            self.abort()
+
+
+@dataclass
+class McapFile:
+    """A ``snake`` MCAP file read into memory: metadata, attachments and decoded messages."""
+
+    path: Path
+    metadata: dict[str, dict[str, str]]
+    attachments: dict[str, bytes]
+    messages: dict[str, list[dict[str, Any]]] = field(default_factory=dict)
+    log_times: dict[str, list[int]] = field(default_factory=dict)
+
+    @property
+    def snake(self) -> dict[str, str]:
+        return self.metadata["snake"]
+
+    @property
+    def kind(self) -> str:
+        return self.snake["kind"]
+
+    def topic(self, name: str) -> list[dict[str, Any]]:
+        try:
+            return self.messages[name]
+        except KeyError:
+            raise TrialFormatError(f"{self.path}: topic {name} is missing (kind {self.kind})") from None
+
+    def meta_json(self, key: str, record: str = "snake") -> Any:
+        try:
+            return json.loads(self.metadata[record][key])
+        except KeyError:
+            raise TrialFormatError(f"{self.path}: metadata {record}.{key} is missing") from None
+        except json.JSONDecodeError as exc:
+            raise TrialFormatError(f"{self.path}: metadata {record}.{key} is not JSON: {exc}") from None
+
+
+def open_mcap(path: str | os.PathLike, *, kind: str | tuple[str, ...] | None = None,
+              topics: list[str] | None = None) -> McapFile:
+    """Read a ``snake`` MCAP file and check the contract; ``kind`` restricts what is accepted."""
+    p = Path(path)
+    if not p.exists():
+        raise TrialFormatError(f"{p}: no such file")
+    try:
+        with open(p, "rb") as fh:
+            reader = make_reader(fh)
+            header = reader.get_header()
+            if header.profile != PROFILE:
+                raise TrialFormatError(f"{p}: not a snake file (MCAP profile {header.profile!r}, expected 'snake')")
+            metadata = {m.name: dict(m.metadata) for m in reader.iter_metadata()}
+            attachments = {a.name: a.data for a in reader.iter_attachments()}
+            msgs: dict[str, list[dict[str, Any]]] = {}
+            times: dict[str, list[int]] = {}
+            for _schema, channel, message in reader.iter_messages(topics=topics, log_time_order=False):
+                msgs.setdefault(channel.topic, []).append(json.loads(message.data))
+                times.setdefault(channel.topic, []).append(message.log_time)
+    except TrialFormatError:
+        raise
+    except Exception as exc:  # mcap raises a variety of errors on truncated / foreign files
+        raise TrialFormatError(f"{p}: cannot read as MCAP: {exc}") from exc
+    if "snake" not in metadata:
+        raise TrialFormatError(f"{p}: no 'snake' metadata record; not written by snake")
+    meta = metadata["snake"]
+    if meta.get("format") != FORMAT:
+        raise TrialFormatError(f"{p}: format {meta.get('format')!r} is not supported (expected {FORMAT!r})")
+    if kind is not None:
+        kinds = (kind,) if isinstance(kind, str) else tuple(kind)
+        if meta.get("kind") not in kinds:
+            raise TrialFormatError(
+                f"{p}: is a {meta.get('kind')!r} file, expected {' or '.join(repr(k) for k in kinds)}"
+            )
+    return McapFile(path=p, metadata=metadata, attachments=attachments, messages=msgs, log_times=times)
+
+
+def iter_topic(path: str | os.PathLike, topic: str) -> Iterator[dict[str, Any]]:
+    """Stream one topic's decoded messages without loading the whole file."""
+    with open(path, "rb") as fh:
+        for _s, _c, message in make_reader(fh).iter_messages(topics=[topic]):
+            yield json.loads(message.data)
