@@ -1,12 +1,112 @@
-"""`snake plan` (being built)."""
+"""``snake plan PATH.csv``: plan a path and write a trial file.
+
+parse → :func:`snakecli.core.two_level.plan_two_level` (or the iterative baseline) → render.
+"""
 
 from __future__ import annotations
+
+from enum import Enum
+from pathlib import Path
+from typing import Annotated, Optional
 
 import typer
 
 
+class Method(str, Enum):
+    two_level = "two-level"
+    iterative = "iterative"
+
+
 def register(app: typer.Typer) -> None:
-    @app.command("plan", help="Plan a path (being built).")
-    def _cmd() -> None:
-        typer.echo("snake plan: not built yet", err=True)
-        raise typer.Exit(2)
+    @app.command("plan")
+    def plan_cmd(
+        path: Annotated[Path, typer.Argument(help="Path CSV: header x,y,z [mm] (+ optional qx,qy,qz,qw).", show_default=False)],
+        profile: Annotated[Optional[str], typer.Option("--profile", "-p", help="Robot profile: a YAML file or a bundled name.", show_default="snake24")] = None,
+        output: Annotated[Optional[Path], typer.Option("--output", "-o", help="Trial file to write.", show_default="next to PATH, PATH.plan.mcap")] = None,
+        method: Annotated[Method, typer.Option("--method", "-m", help="two-level (the paper's method) or iterative (the baseline).")] = Method.two_level,
+        tolerance: Annotated[Optional[float], typer.Option("--tolerance", help="Iterative method: position tolerance SP, mm.", show_default="0.6")] = None,
+        control_period: Annotated[Optional[float], typer.Option("--control-period", help="Control period / PVT segment time T, s (whole ms).", show_default="profile")] = None,
+        v_max: Annotated[Optional[float], typer.Option("--v-max", help="Tip speed limit, mm/s.", show_default="profile")] = None,
+        a_max: Annotated[Optional[float], typer.Option("--a-max", help="Tip acceleration limit, mm/s².", show_default="profile")] = None,
+        j_max: Annotated[Optional[float], typer.Option("--j-max", help="Tip jerk limit, mm/s³.", show_default="profile")] = None,
+        json_out: Annotated[bool, typer.Option("--json", help="Print the summary as JSON on stdout.")] = False,
+        no_tf: Annotated[bool, typer.Option("--no-tf", help="Leave out the /tf topic for Foxglove (smaller file).")] = False,
+    ) -> None:
+        """Plan PATH with the two-level method (or the iterative baseline) and write a trial MCAP."""
+        from snakecli.cli.common import default_output, print_json
+        from snakecli.errors import InputError
+        from snakecli.io.paths import read_path
+        from snakecli.io.profile import load_profile, with_limits
+        from snakecli.io.trial import write_plan
+
+        prof = with_limits(load_profile(profile), v_max=v_max, a_max=a_max, j_max=j_max,
+                           control_period=control_period)
+        spec, text = read_path(path)
+        if tolerance is not None and method is not Method.iterative:
+            raise InputError("--tolerance applies to --method iterative only")
+        out = output or default_output(path, ".plan.mcap" if method is Method.two_level else ".iterative.mcap")
+        plan = _run(method, prof.robot, spec, tolerance, quiet=json_out)
+        from snakecli.core.plan import summarize
+
+        summary = summarize(plan)
+        write_plan(plan, prof, text, str(path), out, tf=not no_tf)
+        summary["output"] = str(out)
+        summary["profile"] = prof.name
+        if json_out:
+            print_json(summary)
+        else:
+            _render(summary)
+
+
+def _run(method: "Method", robot, spec, tolerance, *, quiet: bool):
+    from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
+
+    from snakecli.cli.common import err_console
+
+    def plan_with(progress_cb):
+        if method is Method.two_level:
+            from snakecli.core.two_level import plan_two_level
+
+            return plan_two_level(robot, spec, progress=progress_cb)
+        from snakecli.core.iterative import plan_iterative
+
+        return plan_iterative(robot, spec, tolerance=0.6 if tolerance is None else tolerance, progress=progress_cb)
+
+    if quiet:
+        return plan_with(None)
+    with Progress(TextColumn("planning"), BarColumn(), TextColumn("{task.completed}/{task.total} samples"),
+                  TimeRemainingColumn(), console=err_console, transient=True) as bar:
+        task = bar.add_task("plan", total=None)
+
+        def cb(done: int, total: int) -> None:
+            bar.update(task, completed=done, total=total)
+
+        return plan_with(cb)
+
+
+def _render(s: dict) -> None:
+    from rich.table import Table
+
+    from snakecli.cli.common import console
+
+    t = Table(title=f"snake plan — {s['method']}, {s['profile']}", show_header=False, box=None, pad_edge=False)
+    t.add_column(style="bold")
+    t.add_column()
+    segs = s["segment_durations_s"]
+    rows = [
+        ("output", s["output"]),
+        ("duration", f"{s['duration_s']:.3f} s, {s['samples']} samples at T = {s['control_period_s'] * 1000:g} ms"),
+        ("segments", f"{s['segments']}{' (segment 0 is the lead-in)' if s['lead_in'] else ''}: "
+                     + ", ".join(f"{d:.2f}" for d in segs) + " s" if segs else str(s["segments"])),
+        ("peak tip speed", f"{s['peak_tip_speed_mm_s']:.3f} mm/s"),
+        ("peak tip acceleration", f"{s['peak_tip_acceleration_mm_s2']:.3f} mm/s²"),
+        ("peak joint angle / speed", f"{s['peak_joint_angle_deg']:.2f} deg / {s['peak_joint_speed_deg_s']:.3f} deg/s"),
+        ("peak cable speed", f"{s['peak_cable_speed_mm_s']:.4f} mm/s"),
+        ("peak motor speed / accel.", f"{s['peak_motor_speed_rpm']} rpm / {s['peak_motor_acceleration_rpm_s']:.0f} rpm/s"),
+        ("worst IK residual", f"{s['worst_ik_residual_mm'] * 1000:.4f} µm"),
+    ]
+    if "tolerance_mm" in s:
+        rows.append(("tolerance SP", f"{s['tolerance_mm']} mm"))
+    for k, v in rows:
+        t.add_row(k, v)
+    console.print(t)

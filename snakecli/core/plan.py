@@ -65,3 +65,33 @@ class Plan:
     @property
     def duration(self) -> float:
         return float(self.t[-1]) if self.t.size else 0.0
+
+
+def summarize(plan: Plan) -> dict[str, Any]:
+    """The figures ``snake plan`` reports (JSON-serialisable; units in the key names)."""
+    T = plan.control_period
+    speed = np.linalg.norm(plan.velocity, axis=1)
+    acc = np.linalg.norm(plan.acceleration, axis=1)
+    motor_acc = np.abs(np.diff(plan.motor_velocity.astype(float), axis=0)) / np.diff(plan.t)[:, None] if plan.samples > 1 else np.zeros((1, 1))
+    out: dict[str, Any] = {
+        "method": plan.method,
+        "samples": plan.samples,
+        "duration_s": round(plan.duration, 6),
+        "control_period_s": T,
+        "segments": int(plan.segment.max()) + 1 if plan.samples else 0,
+        "lead_in": plan.lead_in,
+        "segment_durations_s": [round(x, 6) for x in plan.info.get("segment_durations_s", [])],
+        "peak_tip_speed_mm_s": float(speed.max()),
+        "peak_tip_acceleration_mm_s2": float(acc.max()),
+        "peak_joint_angle_deg": float(np.degrees(np.abs(plan.joint_angle).max())),
+        "peak_joint_speed_deg_s": float(np.degrees(np.abs(plan.joint_velocity).max())),
+        "peak_cable_speed_mm_s": float(np.abs(plan.cable_velocity).max()),
+        "peak_cable_change_mm": float(np.abs(plan.cable_change).max()),
+        "peak_motor_speed_rpm": int(np.abs(plan.motor_velocity).max()),
+        "peak_motor_acceleration_rpm_s": float(motor_acc.max()),
+        "worst_ik_residual_mm": float(plan.ik_residual.max()) if plan.ik_residual.size else 0.0,
+    }
+    for key in ("tolerance_mm", "ik_iterations_mean", "ik_iterations_max"):
+        if key in plan.info:
+            out[key] = plan.info[key]
+    return out

@@ -1,0 +1,92 @@
+"""Point-to-polyline distance (contour error), vectorised.
+
+The desired path is a polyline V (M, 3) in mm. For every point p the closest point on the
+polyline, its distance (the contour error), the index of the segment it lies on and its arc
+length along the polyline (mm from V[0]) are computed at once.
+
+>>> import numpy as np
+>>> V = np.array([[0., 0, 0], [10, 0, 0], [10, 10, 0]])
+>>> c = point_to_polyline(np.array([[5., 2, 0], [12, 5, 1]]), V)
+>>> c.distance.round(6).tolist(), c.arc_length.round(6).tolist()
+([2.0, 2.236068], [5.0, 15.0])
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+#: Largest number of (point, segment) pairs handled in one vectorised block.
+BLOCK_PAIRS = 1 << 20
+
+
+@dataclass(frozen=True)
+class ClosestPoints:
+    """Closest points of N query points on a polyline.
+
+    Attributes:
+        distance: (N,) mm, shortest distance to the polyline.
+        point: (N, 3) mm, the closest point on the polyline.
+        segment: (N,) int, index of the segment V[k] -> V[k+1] holding it.
+        arc_length: (N,) mm, arc length of the closest point from V[0].
+    """
+
+    distance: np.ndarray
+    point: np.ndarray
+    segment: np.ndarray
+    arc_length: np.ndarray
+
+
+def cumulative_length(polyline: np.ndarray) -> np.ndarray:
+    """Arc length at each vertex of a polyline (M, D) -> (M,) mm, starting at 0."""
+    steps = np.linalg.norm(np.diff(polyline, axis=0), axis=1)
+    return np.concatenate([[0.0], np.cumsum(steps)])
+
+
+def point_to_polyline(points: np.ndarray, polyline: np.ndarray) -> ClosestPoints:
+    """Closest points on ``polyline`` (M, D), M >= 1, for ``points`` (N, D); D = 2 or 3, mm.
+
+    Zero-length segments are allowed (their start vertex is used). Work is done in blocks
+    of at most :data:`BLOCK_PAIRS` point-segment pairs so memory stays bounded.
+    """
+    P = np.asarray(points, dtype=float)
+    V = np.asarray(polyline, dtype=float)
+    if V.ndim != 2 or V.shape[0] < 1:
+        raise ValueError("polyline must be (M, D) with M >= 1")
+    if V.shape[0] == 1:
+        V = np.vstack([V, V])
+    A = V[:-1]
+    D = V[1:] - V[:-1]
+    L2 = np.einsum("ij,ij->i", D, D)
+    inv = np.where(L2 > 0.0, 1.0 / np.where(L2 > 0.0, L2, 1.0), 0.0)
+    seg_len = np.sqrt(L2)
+    cum = cumulative_length(V)[:-1]
+    n, s = P.shape[0], A.shape[0]
+    dist = np.empty(n)
+    closest = np.empty_like(P)
+    seg = np.empty(n, dtype=np.int64)
+    arc = np.empty(n)
+    block = max(1, BLOCK_PAIRS // max(s, 1))
+    for lo in range(0, n, block):
+        hi = min(n, lo + block)
+        diff = P[lo:hi, None, :] - A[None, :, :]
+        u = np.clip(np.einsum("nsd,sd->ns", diff, D) * inv, 0.0, 1.0)
+        off = diff - u[:, :, None] * D[None, :, :]
+        d2 = np.einsum("nsd,nsd->ns", off, off)
+        k = np.argmin(d2, axis=1)
+        rows = np.arange(hi - lo)
+        uk = u[rows, k]
+        seg[lo:hi] = k
+        dist[lo:hi] = np.sqrt(d2[rows, k])
+        closest[lo:hi] = A[k] + uk[:, None] * D[k]
+        arc[lo:hi] = cum[k] + uk * seg_len[k]
+    return ClosestPoints(distance=dist, point=closest, segment=seg, arc_length=arc)
+
+
+def point_at_arc_length(polyline: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """Points (K, D) at arc lengths ``s`` (K,) mm along ``polyline`` (M, D), clamped to its ends."""
+    V = np.asarray(polyline, dtype=float)
+    cum = cumulative_length(V)
+    s = np.clip(np.asarray(s, dtype=float), 0.0, cum[-1])
+    return np.stack([np.interp(s, cum, V[:, d]) for d in range(V.shape[1])], axis=1)

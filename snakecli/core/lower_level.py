@@ -1,0 +1,67 @@
+"""From joint trajectories to a complete :class:`Plan`: cable lengths, CLCS, motor PVT.
+
+Shared by both planners. Cable velocities come from the exact cable Jacobian ∂L/∂θ·θ̇, not
+finite differences; motor records are integers as the drive takes them.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from snakecli.core.actuators import motor_counts, motor_rpm
+from snakecli.core.cables import CableModel, cable_changes
+from snakecli.core.model import Robot
+from snakecli.core.plan import Plan
+
+
+def build_plan(
+    robot: Robot,
+    *,
+    method: str,
+    t: np.ndarray,
+    position: np.ndarray,
+    velocity: np.ndarray,
+    acceleration: np.ndarray,
+    orientation: np.ndarray,
+    segment: np.ndarray,
+    lead_in: bool,
+    theta: np.ndarray,
+    theta_dot: np.ndarray,
+    waypoints: np.ndarray,
+    ik_residual: np.ndarray,
+    info: dict[str, Any],
+) -> Plan:
+    """Assemble a plan from task and joint samples (all arrays on one time grid of N samples)."""
+    cm = CableModel.of(robot.geometry, robot.cables)
+    L = cm.lengths(theta)
+    Ldot = np.einsum("nij,nj->ni", cm.jacobian(theta), theta_dot)
+    act = robot.actuation
+    qc = motor_counts(L, cm.straight_lengths, act)
+    rpm = motor_rpm(Ldot, act)
+    seg_ms = np.rint(np.diff(t) * 1000.0).astype(np.int64)
+    seg_ms = np.append(seg_ms, 0)
+    return Plan(
+        method=method,
+        control_period=float(robot.limits.control_period),
+        t=np.asarray(t, dtype=float),
+        position=position,
+        velocity=velocity,
+        acceleration=acceleration,
+        orientation=orientation,
+        segment=np.asarray(segment, dtype=np.int64),
+        lead_in=bool(lead_in),
+        joint_angle=theta,
+        joint_velocity=theta_dot,
+        cable_length=L,
+        cable_change=cable_changes(L),
+        cable_velocity=Ldot,
+        motor_position=qc,
+        motor_velocity=rpm,
+        segment_ms=seg_ms,
+        nodes=np.asarray(robot.can.nodes, dtype=np.int64),
+        waypoints=np.asarray(waypoints, dtype=float),
+        ik_residual=np.asarray(ik_residual, dtype=float),
+        info=info,
+    )

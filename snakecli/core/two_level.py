@@ -1,0 +1,185 @@
+"""The paper's two-level method (§III.C).
+
+Upper level: each path segment gets a time-optimal rest-to-rest double-S profile under v_max,
+a_max, j_max (:mod:`snakecli.core.trajectory`), stretched by less than one control period so
+its duration is a whole number of periods — every vertex then lands exactly on a sample — and
+sampled from the closed form. A lead-in segment joins the start pose's tip to the first point.
+Lower level: per sample, DLS IK from the previous sample to a tight tolerance (tip on the planned
+point ≪ 1 µm in the model, orientation held or interpolated), joint velocities from the
+velocity-level inverse, then cables, CLCS and motor PVT (:mod:`snakecli.core.lower_level`).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Callable
+
+import numpy as np
+
+from snakecli.core.ik import DLSSolver
+from snakecli.core.kinematics import forward_kinematics
+from snakecli.core.lower_level import build_plan
+from snakecli.core.model import Robot
+from snakecli.core.path import PathSpec
+from snakecli.core.plan import Plan
+from snakecli.core.so3 import matrix_from_quat, quat_from_matrix, rotation_log
+from snakecli.core.trajectory import DoubleS, grid_duration
+from snakecli.errors import Unreachable
+
+Progress = Callable[[int, int], None]
+
+
+@dataclass(frozen=True)
+class TaskSamples:
+    """The upper level's output on the control grid.
+
+    t (N,) s; position/velocity/acceleration (N, 3); rotation (N, 3, 3); omega (N, 3) rad/s;
+    segment (N,); waypoints (S+1, 3) incl. any lead-in start; durations (S,) optimal s;
+    grid_durations (S,) s; profiles: the DoubleS of each segment.
+    """
+
+    t: np.ndarray
+    position: np.ndarray
+    velocity: np.ndarray
+    acceleration: np.ndarray
+    rotation: np.ndarray
+    omega: np.ndarray
+    segment: np.ndarray
+    waypoints: np.ndarray
+    lead_in: bool
+    durations: np.ndarray
+    grid_durations: np.ndarray
+    profiles: tuple[DoubleS, ...]
+    point_index: np.ndarray  # (S,) index into the path's points of each segment's end
+
+
+def start_pose(robot: Robot) -> tuple[np.ndarray, np.ndarray]:
+    """Tip position (3,) mm and rotation (3, 3) of the robot's start pose."""
+    T = forward_kinematics(robot.start_theta, robot.geometry)
+    return T[:3, 3].copy(), T[:3, :3].copy()
+
+
+def check_reach(robot: Robot, path: PathSpec) -> None:
+    """Refuse points that no configuration can reach (farther than the stretched robot)."""
+    g = robot.geometry
+    c1 = np.array([0.0, 0.0, g.base_to_first_joint])
+    reach = (g.sections - 1) * g.pitch + g.tool_offset
+    d = np.linalg.norm(path.points - c1, axis=1)
+    bad = np.nonzero(d > reach * (1 + 1e-12))[0]
+    if bad.size:
+        i = int(bad[0])
+        raise Unreachable(f"{path.where(i)}: point ({', '.join(f'{v:g}' for v in path.points[i])}) is {d[i]:.1f} mm from "
+                          f"the first joint; the robot reaches at most {reach:.1f} mm", point=i, reason="out of reach")
+
+
+def sample_task(robot: Robot, path: PathSpec) -> TaskSamples:
+    """Upper level: double-S per segment on the control grid (see module docstring)."""
+    lim = robot.limits
+    T = lim.control_period
+    p0, R0 = start_pose(robot)
+    pts = path.points
+    rots = matrix_from_quat(path.orientations) if path.orientations is not None else np.repeat(R0[None], len(pts), 0)
+    lead_in = bool(np.linalg.norm(pts[0] - p0) > 1e-9 or (path.orientations is not None and
+                                                          np.linalg.norm(rotation_log(rots[0] @ R0.T)) > 1e-9))
+    if lead_in:
+        wp = np.vstack([p0, pts])
+        wr = np.concatenate([R0[None], rots])
+        point_index = np.arange(len(pts))
+    else:
+        wp, wr = pts, rots
+        point_index = np.arange(1, len(pts))
+    ts, ps, vs, accs, Rs, ws, segs = [np.zeros(1)], [wp[:1]], [np.zeros((1, 3))], [np.zeros((1, 3))], [wr[:1]], [np.zeros((1, 3))], [np.zeros(1, dtype=int)]
+    t0 = 0.0
+    profiles, durs, gdurs = [], [], []
+    for k in range(len(wp) - 1):
+        d = wp[k + 1] - wp[k]
+        h = float(np.linalg.norm(d))
+        rel = rotation_log(wr[k + 1] @ wr[k].T)  # world-frame rotation vector over the segment
+        if h < 1e-12:  # orientation-only segment (lead-in of orientation): time it by the angle
+            h_eff = float(np.linalg.norm(rel)) * robot.ik.orientation_scale
+            u = np.zeros(3)
+        else:
+            h_eff, u = h, d / h
+        prof = DoubleS.plan(h_eff, lim.v_max, lim.a_max, lim.j_max)
+        m = grid_duration(prof.duration, T)
+        sprof = prof.scaled(m * T)
+        profiles.append(sprof)
+        durs.append(prof.duration)
+        gdurs.append(m * T)
+        tl = np.arange(1, m + 1) * T
+        s, v, a, _j = sprof.evaluate(tl)
+        frac = s / h_eff
+        dfrac = v / h_eff
+        ts.append(t0 + tl)
+        ps.append(wp[k] + np.outer(s if h >= 1e-12 else 0 * s, u))
+        ps[-1][-1] = wp[k + 1]  # the vertex exactly
+        vs.append(np.outer(v, u))
+        accs.append(np.outer(a, u))
+        Rs.append(np.stack([_rotvec_matrix(rel * f) @ wr[k] for f in frac]) if np.linalg.norm(rel) > 1e-12
+                  else np.repeat(wr[k][None], m, 0))
+        ws.append(np.outer(dfrac, rel))
+        segs.append(np.full(m, k))
+        t0 += m * T
+    return TaskSamples(
+        t=np.round(np.concatenate(ts) / T) * T,
+        position=np.vstack(ps), velocity=np.vstack(vs), acceleration=np.vstack(accs),
+        rotation=np.concatenate(Rs), omega=np.vstack(ws), segment=np.concatenate(segs), waypoints=wp,
+        lead_in=lead_in, durations=np.array(durs), grid_durations=np.array(gdurs), profiles=tuple(profiles),
+        point_index=point_index,
+    )
+
+
+def _rotvec_matrix(rv: np.ndarray) -> np.ndarray:
+    ang = float(np.linalg.norm(rv))
+    if ang < 1e-15:
+        return np.eye(3)
+    k = rv / ang
+    K = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
+    return np.eye(3) + np.sin(ang) * K + (1 - np.cos(ang)) * K @ K
+
+
+def plan_two_level(robot: Robot, path: PathSpec, *, progress: Progress | None = None) -> Plan:
+    """Plan ``path`` with the two-level method. Raises :class:`Unreachable` naming the sample and point."""
+    check_reach(robot, path)
+    task = sample_task(robot, path)
+    N = task.t.shape[0]
+    solver = DLSSolver(robot.geometry, robot.ik)
+    theta = robot.start_theta.copy()
+    solver.reset(theta)
+    thetas = np.empty((N, robot.geometry.dof))
+    residual = np.empty(N)
+    iters = np.empty(N, dtype=np.int64)
+    every = max(1, N // 100)
+    for k in range(N):
+        seg = int(task.segment[k])
+        try:
+            theta, st = solver.solve(theta, task.position[k], task.rotation[k],
+                                     what=f"sample {k} (t = {task.t[k]:.3f} s) on the way to {_seg_where(path, task, seg)}")
+        except Unreachable as exc:
+            exc.sample = k
+            exc.point = int(task.point_index[seg])
+            raise
+        thetas[k] = theta
+        residual[k] = st.position_error
+        iters[k] = st.iterations
+        if progress is not None and (k % every == 0 or k == N - 1):
+            progress(k + 1, N)
+    theta_dot = np.stack([solver.joint_velocity(thetas[k], task.omega[k], task.velocity[k]) for k in range(N)])
+    info = {
+        "segment_durations_s": task.grid_durations.tolist(),
+        "segment_optimal_durations_s": task.durations.tolist(),
+        "segment_branches": [p.branch for p in task.profiles],
+        "ik_iterations_mean": float(iters.mean()),
+        "ik_iterations_max": int(iters.max()),
+    }
+    return build_plan(
+        robot, method="two-level", t=task.t, position=task.position, velocity=task.velocity,
+        acceleration=task.acceleration, orientation=quat_from_matrix(task.rotation), segment=task.segment,
+        lead_in=task.lead_in, theta=thetas, theta_dot=theta_dot, waypoints=task.waypoints,
+        ik_residual=residual, info=info,
+    )
+
+
+def _seg_where(path: PathSpec, task: TaskSamples, seg: int) -> str:
+    i = int(task.point_index[seg])
+    return f"point {i + 1} ({path.where(i)})"
