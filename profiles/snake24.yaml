@@ -50,6 +50,7 @@ ik:
   damping: 1.0                   # lambda of eq. (11), in mm^2 of the scaled task
   weights: 1.0                   # W = diag(weights): a scalar or a list of 24
   orientation_scale_mm: 500.0    # orientation rows (rad) are multiplied by this (mm/rad)
-  position_tolerance_mm: 1.0e-6  # stop when the tip is this close to the sample
+  position_tolerance_mm: 1.0e-6  # iterate until the tip is this close to the sample
+  accept_tolerance_mm: 1.0e-4    # after max_iterations accept up to this (near singular poses), else Unreachable
   orientation_tolerance_rad: 1.0e-8
   max_iterations: 50             # per sample

@@ -9,6 +9,7 @@ clear line and an exit code (``snakecli.cli.app.EXIT_CODES``)::
      |    +-- PathError        path CSV: file, line, problem
      |    +-- TrialFormatError an MCAP file that is not what TRIAL_FORMAT.md says
      |    +-- TrackerFormatError a tracker export that cannot be read
+     |    +-- EvaluationError  a recording that cannot be evaluated (too few points, no overlap)
      +-- PlanningError
      |    +-- Unreachable      IK cannot reach a sample (joint limit, singular, no convergence)
      |    +-- LimitViolation   a trial exceeds a speed/acceleration/range limit
@@ -43,6 +44,10 @@ class TrialFormatError(InputError):
 
 class TrackerFormatError(InputError):
     """A laser-tracker export cannot be read."""
+
+
+class EvaluationError(InputError):
+    """A recording cannot be evaluated: too few usable points, no overlap with the trial, ..."""
 
 
 class PlanningError(SnakeError):

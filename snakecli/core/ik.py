@@ -6,7 +6,8 @@ One DLS step, with the task scaled so both parts are lengths (orientation rows �
 
 where e_R is the rotation error (vee of the skew part of R_target R_currentᵀ, zero iff the
 orientations agree) and e_p the position error. Iterated from the previous sample's joints until
-‖e_p‖ ≤ tol_p and ‖e_R‖ ≤ tol_R. Joint limits (Chan & Dubey [34]): the weight of a joint that
+‖e_p‖ ≤ tol_p and ‖e_R‖ ≤ tol_R (or, after the iteration cap, ‖e_p‖ ≤ the acceptance tolerance,
+0.1 µm by default: near singular poses convergence is only linear). Joint limits (Chan & Dubey [34]): the weight of a joint that
 moves toward its limit is divided by 1 + |∂H/∂θᵢ| with H = Σ (θmax−θmin)² / (4(θmax−θ)(θ−θmin));
 a joint that would pass its limit is clamped and frozen (weight → 0) for the rest of the sample.
 """
@@ -59,11 +60,11 @@ class DLSSolver:
         self._prev_grad = np.zeros(n2)
 
     # -- one step -----------------------------------------------------------------------------
-    def step(self, theta: np.ndarray, e: np.ndarray, J: np.ndarray, w: np.ndarray) -> np.ndarray:
-        """Δθ = W Jᵀ (J W Jᵀ + λI)⁻¹ e for scaled J (6, 2n) and e (6,)."""
+    def step(self, theta: np.ndarray, e: np.ndarray, J: np.ndarray, w: np.ndarray, damping: float = 1.0) -> np.ndarray:
+        """Δθ = W Jᵀ (J W Jᵀ + damping·λI)⁻¹ e for scaled J (6, 2n) and e (6,)."""
         JW = J * w
         A = JW @ J.T
-        A += self._lam
+        A += self._lam * damping
         return JW.T @ np.linalg.solve(A, e)
 
     def weights(self, theta: np.ndarray) -> np.ndarray:
@@ -86,6 +87,11 @@ class DLSSolver:
         frozen = np.zeros(theta.shape, dtype=bool)
         lim = self.limit
         e = np.empty(6)
+        # Damping schedule: the profile's λ (eq. 11) while the error shrinks fast; near a
+        # singularity (σ² ≪ λ in some direction) DLS only creeps, so λ is lowered
+        # Levenberg–Marquardt style, and raised again (step undone) if a step overshoots.
+        damping, prev_cost = 1.0, np.inf
+        prev_theta = theta.copy()
         for it in range(s.max_iterations + 1):
             R, p, J = self.chain.fk_jac(theta)
             e[3:] = p_target - p
@@ -96,15 +102,30 @@ class DLSSolver:
                 return theta, IKStats(it, ep, er)
             if it == s.max_iterations:
                 break
+            cost = ep * ep + (s.orientation_scale * er) ** 2  # the DLS objective ‖e‖² (scaled)
+            if cost > prev_cost:  # overshoot: undo, damp more
+                theta[:] = prev_theta
+                damping = min(damping * 10.0, 1e6)
+                R, p, J = self.chain.fk_jac(theta)
+                e[3:] = p_target - p
+                e[:3] = rotation_error(R_target, R)
+            else:
+                if cost > 0.25 * prev_cost:  # slow progress: damp less
+                    damping = max(damping * 1e-3, 1e-15)
+                prev_cost = cost
+                prev_theta[:] = theta
             Js = J * self._scale[:, None]
-            d = self.step(theta, e * self._scale, Js, w)
+            d = self.step(theta, e * self._scale, Js, w, damping)
             theta += d
             over = np.abs(theta) > lim
             if over.any():
                 np.clip(theta, -lim, lim, out=theta)
                 frozen |= over
                 w = np.where(frozen, 1e-9 * self.base_w, w)
-        # failed: say why
+        # not at the target tolerance after max_iterations: near a singularity (e.g. leaving the
+        # straight pose along its axis) convergence is linear; accept a residual ≪ 1 µm.
+        if ep <= s.accept_tolerance and er <= max(s.orientation_tolerance, s.accept_tolerance / s.orientation_scale):
+            return theta, IKStats(s.max_iterations, ep, er)
         R, p, J = self.chain.fk_jac(theta)
         sv = np.linalg.svd(J * self._scale[:, None], compute_uv=False)
         if frozen.any():

@@ -96,7 +96,8 @@ class IKSettings:
     damping: float = 1.0
     weights: tuple[float, ...] = ()
     orientation_scale: float = 500.0  # mm per rad
-    position_tolerance: float = 1e-6  # mm
+    position_tolerance: float = 1e-6  # mm: iterate until the tip is this close
+    accept_tolerance: float = 1e-4  # mm: after max_iterations, accept a residual up to this (else Unreachable)
     orientation_tolerance: float = 1e-8  # rad
     max_iterations: int = 50
 

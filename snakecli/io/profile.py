@@ -25,9 +25,19 @@ from snakecli.core.model import (
 )
 from snakecli.errors import ProfileError
 
-#: Where the bundled profiles live (next to the package in a checkout, or installed data).
-BUNDLED_DIR = Path(__file__).resolve().parents[2] / "profiles"
 DEFAULT_PROFILE = "snake24"
+
+
+def _bundled_dir() -> Path:
+    """The bundled profiles: ``profiles/`` of a checkout, or ``snakecli/profiles`` when installed."""
+    checkout = Path(__file__).resolve().parents[2] / "profiles"
+    if (checkout / f"{DEFAULT_PROFILE}.yaml").exists():
+        return checkout
+    return Path(__file__).resolve().parents[1] / "profiles"
+
+
+#: Where the bundled profiles live.
+BUNDLED_DIR = _bundled_dir()
 
 
 @dataclass(frozen=True)
@@ -190,7 +200,7 @@ def parse_profile(text: str, source: str = "<profile>") -> Profile:
     start = c.vector(s, "joint_angles_deg", "start", 2 * n, 0.0, lo=-lim_deg, hi=lim_deg)
 
     k = c.section(top.get("ik", {}), "ik", {"damping", "weights", "orientation_scale_mm", "position_tolerance_mm",
-                                            "orientation_tolerance_rad", "max_iterations"}, set())
+                                            "orientation_tolerance_rad", "max_iterations", "accept_tolerance_mm"}, set())
     ik = IKSettings(
         damping=c.number(k, "damping", "ik", lo=0, default=1.0),
         weights=c.vector(k, "weights", "ik", 2 * n, 1.0, lo=0, lo_open=True),
@@ -198,7 +208,10 @@ def parse_profile(text: str, source: str = "<profile>") -> Profile:
         position_tolerance=c.number(k, "position_tolerance_mm", "ik", lo=0, lo_open=True, default=1e-6),
         orientation_tolerance=c.number(k, "orientation_tolerance_rad", "ik", lo=0, lo_open=True, default=1e-8),
         max_iterations=c.number(k, "max_iterations", "ik", lo=1, hi=10000, integer=True, default=50),
+        accept_tolerance=c.number(k, "accept_tolerance_mm", "ik", lo=0, lo_open=True, default=1e-4),
     )
+    if ik.accept_tolerance < ik.position_tolerance:
+        c.fail("ik.accept_tolerance_mm", f"must be >= ik.position_tolerance_mm ({ik.position_tolerance:g})")
     robot = Robot(name=name.strip(), geometry=geometry, cables=cables, actuation=actuation, can=can, limits=limits,
                   ik=ik, start_angles=tuple(math.radians(x) for x in start),
                   description=str(top.get("description", "")))
