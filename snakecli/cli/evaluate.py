@@ -1,12 +1,299 @@
-"""`snake evaluate` (not built yet)."""
+"""`snake evaluate`: accuracy (recorded vs desired path) and repeatability (trial vs trial) by
+RMSE and VVE, as a rich table, ``--json`` (schema ``snake.evaluate/1``, see the README),
+``--csv`` per-point errors and ``--plot`` PNGs.
+
+parse → :func:`evaluate_accuracy_files` / :func:`evaluate_repeatability_files` (load files, call
+:mod:`snakecli.core.evaluation`) → render. Everything is computed before anything is written, so
+bad input leaves no half-written output.
+"""
 
 from __future__ import annotations
 
+import glob
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Annotated, Any, Optional
+
 import typer
+
+from snakecli.errors import EvaluationError, InputError
+
+SCHEMA = "snake.evaluate/1"
+
+
+def expand(paths: list[str]) -> list[Path]:
+    """Files from arguments, expanding globs the shell left alone; sorted within each glob."""
+    out: list[Path] = []
+    for p in paths:
+        if any(ch in p for ch in "*?[") and not Path(p).exists():
+            hits = sorted(glob.glob(p))
+            if not hits:
+                raise InputError(f"{p}: no file matches")
+            out.extend(Path(h) for h in hits)
+        else:
+            out.append(Path(p))
+    return out
+
+
+def pair(items: list[Path], refs: list[Path], what: str) -> list[Path]:
+    """One reference per item: as many as items (in order), or one for all."""
+    if len(refs) == 1:
+        return refs * len(items)
+    if len(refs) == len(items):
+        return refs
+    raise InputError(f"give one {what} for all recordings or one per recording "
+                     f"({len(items)} recordings, {len(refs)} {what}s)")
+
+
+@dataclass
+class AccuracyRow:
+    label: str
+    recording: Path
+    trial: Path
+    measurement: Any
+    result: Any
+    reference: Any
+
+
+@dataclass
+class RepeatRow:
+    label: str
+    recording: Path
+    reference: Path
+    measurement: Any
+    ref_measurement: Any
+    result: Any
+
+
+def evaluate_accuracy_files(recordings: list[Path], trials: list[Path], *, register: bool = True,
+                            time_offset: float | None = None, align: str = "fit") -> list[AccuracyRow]:
+    from snakecli.core.evaluation import evaluate_accuracy
+    from snakecli.io.measurement import load_reference, read_measurement
+
+    refs: dict[Path, Any] = {}
+    rows = []
+    for rec, tr in zip(recordings, trials):
+        m = read_measurement(rec)
+        if tr not in refs:
+            refs[tr] = load_reference(tr)
+        ok = m.ok
+        try:
+            res = evaluate_accuracy(m.t[ok], m.position[ok], refs[tr], register_frames=register,
+                                    time_offset_s=time_offset, align=align, dropped=m.dropped)
+        except EvaluationError as exc:
+            raise EvaluationError(f"{rec} against {tr}: {exc}") from None
+        rows.append(AccuracyRow(rec.stem, rec, tr, m, res, refs[tr]))
+    return rows
+
+
+def evaluate_repeatability_files(recordings: list[Path], references: list[Path], *, match: str = "time",
+                                 register: bool = False, realign: bool = False) -> list[RepeatRow]:
+    """Trials vs references. Recordings aligned to their trials at import are matched on the
+    trials' clocks; others (or all, with ``realign``) by estimating the shift between them."""
+    from snakecli.core.evaluation import compare_trials
+    from snakecli.io.measurement import read_measurement
+
+    cache: dict[Path, Any] = {}
+
+    def load(p: Path):
+        if p not in cache:
+            cache[p] = read_measurement(p)
+        return cache[p]
+
+    rows = []
+    for rec, ref in zip(recordings, references):
+        m, r = load(rec), load(ref)
+        aligned = all(x.meta.get("time_alignment", "none") != "none" for x in (m, r))
+        try:
+            res = compare_trials(m.t[m.ok], m.position[m.ok], r.t[r.ok], r.position[r.ok], match=match,
+                                 register_frames=register, dropped=m.dropped + r.dropped,
+                                 shift_s=0.0 if aligned and not realign else None)
+        except EvaluationError as exc:
+            raise EvaluationError(f"{rec} against reference {ref}: {exc}") from None
+        rows.append(RepeatRow(f"{ref.stem}&{rec.stem}", rec, ref, m, r, res))
+    return rows
+
+
+# -- JSON (the stable schema) ----------------------------------------------------------------
+def _transform_json(tr) -> dict[str, Any]:
+    return {"rotation": tr.rotation.tolist(), "translation_mm": tr.translation.tolist(),
+            "quaternion_xyzw": tr.quaternion_xyzw().tolist()}
+
+
+def accuracy_json(rows: list[AccuracyRow]) -> dict[str, Any]:
+    trials = []
+    for r in rows:
+        res = r.result
+        ok = int(r.measurement.ok.sum())
+        oop = res.stats("out_of_plane").as_dict()
+        oop["signed_mean_mm"] = float(res.out_of_plane.mean())
+        trials.append({
+            "label": r.label, "recording": str(r.recording), "trial": str(r.trial),
+            "registered": res.registered,
+            "robot_from_tracker": _transform_json(res.transform),
+            "time_offset_s": res.time_offset_s,
+            "points": {"total": int(r.measurement.t.size + max(r.measurement.dropped - int((~r.measurement.ok).sum()), 0)),
+                       "good": ok, "used": int(res.contour.size), "excluded": res.excluded, "dropped": res.dropped},
+            "contour_error": res.stats("contour").as_dict(),
+            "in_plane_error": res.stats("in_plane").as_dict(),
+            "out_of_plane_error": oop,
+            "tracking_error": res.stats("tracking").as_dict(),
+            "per_axis_mm": res.per_axis(),
+            "symmetry_candidates": [] if res.registration is None else [
+                {"label": c.label, "contour_rms_mm": c.contour_rms_mm, "timing_rms_mm": c.timing_rms_mm}
+                for c in res.registration.candidates],
+        })
+    return {"schema": SCHEMA, "mode": "accuracy", "trials": trials}
+
+
+def repeatability_json(rows: list[RepeatRow], match: str) -> dict[str, Any]:
+    trials = []
+    for r in rows:
+        res = r.result
+        per_axis = {n: {"mean_mm": float(res.vector[:, k].mean()),
+                        "rmse_mm": float((res.vector[:, k] ** 2).mean() ** 0.5),
+                        "max_abs_mm": float(abs(res.vector[:, k]).max())} for k, n in enumerate("xyz")}
+        trials.append({
+            "label": r.label, "recording": str(r.recording), "reference": str(r.reference),
+            "match": res.match, "registered": res.registered, "shift_s": res.shift_s,
+            "reference_from_recording": _transform_json(res.transform),
+            "points": {"good": int(r.measurement.ok.sum()), "used": int(res.error.size),
+                       "unmatched": res.unmatched, "dropped": res.dropped},
+            "error": res.stats().as_dict(),
+            "per_axis_mm": per_axis,
+        })
+    return {"schema": SCHEMA, "mode": "repeatability", "match": match, "trials": trials}
+
+
+# -- CSV -------------------------------------------------------------------------------------
+def accuracy_csv(rows: list[AccuracyRow]) -> str:
+    out = ["recording,index,t_s,x_mm,y_mm,z_mm,contour_mm,in_plane_mm,out_of_plane_mm,tracking_mm,"
+           "ex_mm,ey_mm,ez_mm,path_arc_mm"]
+    for r in rows:
+        res = r.result
+        for k in range(res.contour.size):
+            q, e = res.position[k], res.error_vector[k]
+            out.append(f"{r.label},{int(res.index[k])},{res.t[k]:.6f},{q[0]:.6f},{q[1]:.6f},{q[2]:.6f},"
+                       f"{res.contour[k]:.6f},{res.in_plane[k]:.6f},{res.out_of_plane[k]:.6f},{res.tracking[k]:.6f},"
+                       f"{e[0]:.6f},{e[1]:.6f},{e[2]:.6f},{res.path_arc[k]:.6f}")
+    return "\n".join(out) + "\n"
+
+
+def repeatability_csv(rows: list[RepeatRow]) -> str:
+    out = ["recording,reference,index,t_s,error_mm,dx_mm,dy_mm,dz_mm"]
+    for r in rows:
+        res = r.result
+        for k in range(res.error.size):
+            v = res.vector[k]
+            out.append(f"{r.recording.stem},{r.reference.stem},{int(res.index[k])},{res.t[k]:.6f},"
+                       f"{res.error[k]:.6f},{v[0]:.6f},{v[1]:.6f},{v[2]:.6f}")
+    return "\n".join(out) + "\n"
+
+
+# -- table -----------------------------------------------------------------------------------
+def _f(x: float, nd: int = 3) -> str:
+    return f"{x:.{nd}f}"
+
+
+def render_table(doc: dict[str, Any]) -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    if doc["mode"] == "accuracy":
+        tab = Table(title="Accuracy: contour error to the desired path (mm; VVE mm²)",
+                    caption="in/out: RMSE of the in-plane and out-of-plane parts; track: RMSE of the "
+                            "time-based tracking error ‖p(t) − r(t)‖ after time alignment")
+        for c in ("trial", "n", "RMSE", "VVE", "mean", "std", "median", "max", "in", "out", "track", "dropped"):
+            tab.add_column(c, justify="left" if c == "trial" else "right")
+        for t in doc["trials"]:
+            s = t["contour_error"]
+            tab.add_row(t["label"], str(s["n"]), _f(s["rmse_mm"]), _f(s["vve_mm2"]), _f(s["mean_mm"]), _f(s["std_mm"]),
+                        _f(s["median_mm"]), _f(s["max_mm"]), _f(t["in_plane_error"]["rmse_mm"]),
+                        _f(t["out_of_plane_error"]["rmse_mm"]), _f(t["tracking_error"]["rmse_mm"]), str(s["dropped"]))
+    else:
+        tab = Table(title=f"Repeatability: trial vs reference at corresponding points, by {doc['match']} (mm; VVE mm²)")
+        for c in ("trials", "n", "RMSE", "VVE", "mean", "std", "median", "max", "unmatched", "dropped"):
+            tab.add_column(c, justify="left" if c == "trials" else "right")
+        for t in doc["trials"]:
+            s = t["error"]
+            tab.add_row(t["label"], str(s["n"]), _f(s["rmse_mm"]), _f(s["vve_mm2"]), _f(s["mean_mm"]), _f(s["std_mm"]),
+                        _f(s["median_mm"]), _f(s["max_mm"]), str(t["points"]["unmatched"]), str(s["dropped"]))
+    Console(width=max(Console().width, 100)).print(tab)
+
+
+def _write_text_atomic(path: Path, text: str) -> None:
+    from snakecli.io.tracker import _atomic_write
+
+    _atomic_write(path, text)
 
 
 def register(app: typer.Typer) -> None:
-    @app.command("evaluate", help="(not built yet) see README.")
-    def _cmd() -> None:
-        typer.echo("snake evaluate: not built yet in this version", err=True)
-        raise typer.Exit(2)
+    @app.command("evaluate")
+    def evaluate_cmd(
+        recordings: Annotated[list[str], typer.Argument(help="Measurement files (.mcap); globs allowed.")],
+        trial: Annotated[Optional[list[Path]], typer.Option("--trial", help="Plan trial(s): one for all recordings or one each (default: the trial the recording was aligned to).")] = None,
+        no_register: Annotated[bool, typer.Option("--no-register", help="Accuracy: the recording is in the robot frame already.")] = False,
+        repeatability: Annotated[bool, typer.Option("--repeatability", help="Compare trials with reference trials instead of the desired path.")] = False,
+        reference: Annotated[Optional[list[str]], typer.Option("--reference", help="Reference recording(s) for --repeatability: one for all or one each (default: the first recording).")] = None,
+        match: Annotated[str, typer.Option("--match", help="Repeatability correspondence: time (since motion start) or arclength.")] = "time",
+        register_trials: Annotated[bool, typer.Option("--register", help="Repeatability: rigidly register each trial onto its reference first.")] = False,
+        realign: Annotated[bool, typer.Option("--realign", help="Repeatability by time: estimate the shift between recordings even when both are aligned to their trials.")] = False,
+        time_offset: Annotated[Optional[float], typer.Option("--time-offset", help="Accuracy: fixed offset (s) of the recording's t to the trial (default: estimated).")] = None,
+        align: Annotated[str, typer.Option("--align", help="Accuracy: time alignment, fit (speed profile) or onset.")] = "fit",
+        as_json: Annotated[bool, typer.Option("--json", help="Print the results as JSON (schema snake.evaluate/1) instead of a table.")] = False,
+        csv: Annotated[Optional[Path], typer.Option("--csv", help="Write per-point errors to this CSV file.")] = None,
+        plot: Annotated[Optional[Path], typer.Option("--plot", help="Write PNG figures into this directory.")] = None,
+    ) -> None:
+        """Accuracy (default) or repeatability (--repeatability) of recordings, by RMSE and VVE."""
+        if match not in ("time", "arclength"):
+            raise InputError(f"--match {match!r}: allowed: time, arclength")
+        if align not in ("fit", "onset"):
+            raise InputError(f"--align {align!r}: allowed: fit, onset")
+        recs = expand(recordings)
+        if not recs:
+            raise InputError("no recordings given")
+        for p in recs:
+            if not p.is_file():
+                raise InputError(f"{p}: no such file")
+        if repeatability:
+            if reference:
+                refs = pair(recs, expand(reference), "reference")
+            else:
+                if len(recs) < 2:
+                    raise InputError("--repeatability needs a --reference or at least two recordings (the first is the reference)")
+                refs, recs = [recs[0]] * (len(recs) - 1), recs[1:]
+            rows = evaluate_repeatability_files(recs, refs, match=match, register=register_trials, realign=realign)
+            doc = repeatability_json(rows, match)
+            csv_text = repeatability_csv(rows) if csv else None
+        else:
+            if trial:
+                trials = pair(recs, list(trial), "--trial")
+            else:
+                from snakecli.io.measurement import read_measurement
+
+                trials = []
+                for p in recs:
+                    stored = read_measurement(p).meta.get("trial")
+                    if not stored or not Path(stored).is_file():
+                        raise InputError(f"{p}: give --trial TRIAL.mcap (the recording names no trial file that exists)")
+                    trials.append(Path(stored))
+            rows = evaluate_accuracy_files(recs, trials, register=not no_register, time_offset=time_offset, align=align)
+            doc = accuracy_json(rows)
+            csv_text = accuracy_csv(rows) if csv else None
+        figures: list[Path] = []
+        if plot is not None:
+            from snakecli.cli import plots_eval
+
+            figures = (plots_eval.repeatability_figures(rows, plot) if repeatability
+                       else plots_eval.accuracy_figures(rows, plot))
+        if csv is not None and csv_text is not None:
+            _write_text_atomic(csv, csv_text)
+        if as_json:
+            typer.echo(json.dumps(doc, indent=2))
+        else:
+            render_table(doc)
+            if csv is not None:
+                typer.echo(f"per-point errors: {csv}")
+            if figures:
+                typer.echo(f"figures: {', '.join(str(f) for f in figures)}")

@@ -1,12 +1,197 @@
-"""`snake measure` (not built yet)."""
+"""`snake measure`: tracker recordings in (import a tracker export, or a simulated AT960), out as
+measurement MCAP files; ``--export`` writes CSV / TUM copies, ``snake measure export`` does so
+for any recording."""
 
 from __future__ import annotations
 
+from pathlib import Path
+from typing import Annotated, Optional
+
 import typer
+
+from snakecli.errors import InputError
+
+measure_app = typer.Typer(
+    name="measure",
+    help="Bring laser-tracker recordings in: import an export, or simulate an AT960.",
+    no_args_is_help=True,
+)
+
+ExportOpt = Annotated[
+    Optional[list[Path]],
+    typer.Option("--export", help="Also write the recording as CSV (.csv) or TUM (.tum/.txt, metres). Repeatable."),
+]
+
+
+def _write_exports(paths: list[Path] | None, t, position, status, source_time) -> list[str]:
+    from snakecli.io.tracker import write_export
+
+    done = []
+    for p in paths or []:
+        write_export(p, t, position, status, source_time)
+        done.append(str(p))
+    return done
+
+
+def _check_exports(paths: list[Path] | None) -> None:
+    for p in paths or []:
+        if p.suffix.lower() not in (".csv", ".tum", ".txt"):
+            raise InputError(f"--export {p}: unknown extension {p.suffix!r}; allowed: .csv, .tum, .txt (TUM)")
+
+
+def _parse_break(spec: str):
+    from snakecli.core.tracker_sim import BeamBreak
+
+    try:
+        a, b = spec.split(":")
+        start, dur = float(a), float(b)
+    except ValueError:
+        raise InputError(f"--beam-break {spec!r}: expected START:DURATION in seconds of trial time, e.g. 20:1.5") from None
+    if dur <= 0:
+        raise InputError(f"--beam-break {spec!r}: the duration must be > 0 s")
+    return BeamBreak(start, dur)
+
+
+@measure_app.command("import")
+def import_cmd(
+    export: Annotated[Path, typer.Argument(help="Tracker export: SA ASCII point export, CSV or TXT.")],
+    output: Annotated[Path, typer.Option("-o", "--output", help="Measurement file to write (.mcap).")],
+    trial: Annotated[Optional[Path], typer.Option("--trial", help="Plan trial (.mcap) to align the recording to.")] = None,
+    columns: Annotated[Optional[str], typer.Option("--columns", help="Column roles in order ('name,x,y,z,t', '-' skips) or 'x=3,y=4,z=5,t=Time'.")] = None,
+    units: Annotated[Optional[str], typer.Option("--units", help="Units of the coordinates: mm, cm, m, in (default: from the header or detected).")] = None,
+    time_format: Annotated[Optional[str], typer.Option("--time-format", help="strptime format of the time column, e.g. '%d.%m.%Y %H:%M:%S.%f'.")] = None,
+    rate: Annotated[float, typer.Option("--rate", help="Sampling rate (Hz) when the export has no time stamps.")] = 15.0,
+    separator: Annotated[Optional[str], typer.Option("--separator", help="Field separator: ',', ';', tab, space (default: detected).")] = None,
+    decimal: Annotated[Optional[str], typer.Option("--decimal", help="Decimal mark '.' or ',' (default: detected).")] = None,
+    time_offset: Annotated[Optional[float], typer.Option("--time-offset", help="Trial start on the export's clock, s after its first row (skips estimation).")] = None,
+    align: Annotated[str, typer.Option("--align", help="Time alignment to the trial: fit (speed profile) or onset.")] = "fit",
+    export_to: ExportOpt = None,
+) -> None:
+    """Read a tracker export and write a measurement MCAP, aligned in time to TRIAL."""
+    import numpy as np
+
+    from snakecli.core.evaluation.timing import estimate_time_offset
+    from snakecli.io.measurement import load_reference, trial_sha256, write_measurement
+    from snakecli.io.tracker import read_tracker
+
+    if align not in ("fit", "onset"):
+        raise InputError(f"--align {align!r}: allowed: fit, onset")
+    if decimal not in (None, ".", ","):
+        raise InputError(f"--decimal {decimal!r}: allowed: '.' or ','")
+    sep = {"tab": "tab", "\\t": "tab", "space": "space", " ": "space"}.get(separator or "", separator)
+    _check_exports(export_to)
+    ref = load_reference(trial) if trial is not None else None
+    extent = None
+    if ref is not None:
+        extent = float(np.max(np.ptp(ref.waypoints, axis=0)))
+    data = read_tracker(export, columns=columns, units=units, time_format=time_format, rate_hz=rate,
+                        delimiter=sep, decimal=decimal, expected_extent_mm=extent)
+    ok = data.ok
+    if time_offset is not None:
+        offset, how = float(time_offset), "option"
+    elif ref is not None:
+        from snakecli.errors import EvaluationError
+
+        try:
+            offset = estimate_time_offset(data.time[ok], data.position[ok], ref.t, ref.position, method=align).offset_s
+        except EvaluationError as exc:
+            raise InputError(f"{export}: cannot align to {trial}: {exc}; give --time-offset") from None
+        how = align
+    else:
+        offset, how = 0.0, "none"
+    t = data.time - offset
+    meta = {
+        "source_file": str(export), "format": data.format, "units": data.units, "time_offset_s": repr(float(offset)),
+        "rate_hz": repr(float(data.rate_hz)), "points": str(int(np.count_nonzero(ok))), "dropped": str(data.dropped),
+        "time_alignment": how, "units_source": data.units_source, "time_source": data.time_source,
+        "first_source_time": data.first_source_time or "", "columns": ",".join(data.columns),
+        "separator": data.delimiter, "decimal": data.decimal,
+    }
+    if trial is not None:
+        meta["trial"] = str(trial)
+        meta["trial_sha256"] = trial_sha256(trial)
+    write_measurement(output, t, data.position, data.status, data.source_time, meta, source=export, lines=data.line)
+    done = _write_exports(export_to, t, data.position, data.status, data.source_time)
+    typer.echo(
+        f"wrote {output}: {int(np.count_nonzero(ok))} points, {data.dropped} dropped, {data.format} "
+        f"({data.units} from {data.units_source}, time from {data.time_source}), "
+        f"time offset {offset:.3f} s ({how})" + (f"; exported {', '.join(done)}" if done else "")
+    )
+
+
+@measure_app.command("simulate")
+def simulate_cmd(
+    source: Annotated[Path, typer.Argument(help="Simulation (.mcap with /sim/tip) or plan trial (its planned tip is the truth).")],
+    output: Annotated[Path, typer.Option("-o", "--output", help="Measurement file to write (.mcap).")],
+    seed: Annotated[Optional[int], typer.Option("--seed", help="Random seed of this trial (noise, scatter, sampling phase).")] = None,
+    frame_seed: Annotated[int, typer.Option("--frame-seed", help="Seed of the tracker's placement; keep it for trials of one session (the tracker did not move).")] = 0,
+    rate: Annotated[float, typer.Option("--rate", help="Tracker sampling rate, Hz.")] = 15.0,
+    noise_um: Annotated[float, typer.Option("--noise-um", help="Noise floor (1 sigma per axis), µm.")] = 10.0,
+    noise_um_per_m: Annotated[float, typer.Option("--noise-um-per-m", help="Noise growth with distance, µm/m.")] = 5.0,
+    scatter: Annotated[float, typer.Option("--scatter", help="Robot repeatability scatter (RMS), mm.")] = 0.0,
+    bias: Annotated[float, typer.Option("--bias", help="Systematic robot error repeated every trial (RMS), mm.")] = 0.0,
+    beam_break: Annotated[Optional[list[str]], typer.Option("--beam-break", help="START:DURATION (s of trial time) the beam is lost. Repeatable.")] = None,
+    pre: Annotated[float, typer.Option("--pre", help="Tracker starts this long before the trial, s.")] = 2.0,
+    post: Annotated[float, typer.Option("--post", help="Tracker stops this long after the trial, s.")] = 1.0,
+    export_to: ExportOpt = None,
+) -> None:
+    """An AT960 in software: sample the true tip at RATE Hz in a random tracker frame, with noise."""
+    import numpy as np
+
+    from snakecli.core.tracker_sim import RobotErrorModel, TrackerModel, simulate_tracker
+    from snakecli.io.measurement import load_tip_source, write_measurement
+
+    if not rate > 0:
+        raise InputError(f"--rate must be > 0 Hz, got {rate}")
+    if min(noise_um, noise_um_per_m, scatter, bias, pre, post) < 0:
+        raise InputError("--noise-um, --noise-um-per-m, --scatter, --bias, --pre and --post must be >= 0")
+    breaks = tuple(_parse_break(b) for b in beam_break or [])
+    _check_exports(export_to)
+    tip_t, tip_p, kind = load_tip_source(source)
+    sim = simulate_tracker(
+        tip_t, tip_p, seed=seed,
+        model=TrackerModel(rate_hz=rate, noise_floor_mm=noise_um / 1000.0, noise_per_m_mm=noise_um_per_m / 1000.0),
+        errors=RobotErrorModel(scatter_mm=scatter, bias_mm=bias), beam_breaks=breaks, pre_s=pre, post_s=post,
+        frame_seed=frame_seed,
+    )
+    if sim.t.size == 0:
+        raise InputError("the beam breaks cover the whole recording; nothing to write")
+    status = ["ok"] * sim.t.size
+    stime = [f"{c:.6f}" for c in sim.clock]
+    offset = sim.clock_at_trial_start - sim.clock[0]
+    meta = {
+        "source_file": str(source), "format": "simulated-at960", "units": "mm", "time_offset_s": repr(float(offset)),
+        "rate_hz": repr(float(rate)), "points": str(sim.t.size), "dropped": str(sim.dropped), "time_alignment": "truth",
+        "units_source": "simulation", "time_source": "controller clock", "first_source_time": stime[0],
+        "source_kind": kind,
+    }
+    if kind == "plan":
+        meta["trial"] = str(source)
+    fr = sim.tracker_from_robot
+    truth = {"tracker_from_robot": {"rotation": fr.rotation.tolist(), "translation_mm": fr.translation.tolist()},
+             "clock_at_trial_start_s": sim.clock_at_trial_start, "frame_seed": frame_seed, **sim.info,
+             "beam_breaks": [[b.start_s, b.duration_s] for b in breaks]}
+    write_measurement(output, sim.t, sim.position, status, stime, meta, source=source,
+                      extra_records={"snake.truth": truth})
+    done = _write_exports(export_to, sim.t, sim.position, status, stime)
+    typer.echo(f"wrote {output}: {sim.t.size} points at {rate:g} Hz from {kind} {source}, {sim.dropped} lost to beam breaks"
+               + (f"; exported {', '.join(done)}" if done else ""))
+    _ = np
+
+
+@measure_app.command("export")
+def export_cmd(
+    recording: Annotated[Path, typer.Argument(help="Measurement file (.mcap).")],
+    export_to: Annotated[list[Path], typer.Option("--export", help="CSV (.csv) or TUM (.tum/.txt) file to write. Repeatable.")],
+) -> None:
+    """Write a measurement as CSV and/or TUM (t x y z qx qy qz qw, metres)."""
+    from snakecli.io.measurement import read_measurement
+
+    _check_exports(export_to)
+    m = read_measurement(recording)
+    done = _write_exports(export_to, m.t, m.position, m.status, m.source_time)
+    typer.echo(f"exported {recording} to {', '.join(done)}")
 
 
 def register(app: typer.Typer) -> None:
-    @app.command("measure", help="(not built yet) see README.")
-    def _cmd() -> None:
-        typer.echo("snake measure: not built yet in this version", err=True)
-        raise typer.Exit(2)
+    app.add_typer(measure_app, name="measure")

@@ -45,8 +45,12 @@ class Reference:
 
     @staticmethod
     def from_plan(plan) -> "Reference":
-        """From a :class:`snakecli.core.plan.Plan`."""
-        return Reference.from_arrays(plan.t, plan.position, plan.waypoints, plan.segment, plan.lead_in)
+        """From a :class:`snakecli.core.plan.Plan`. When the plan's waypoints start with the
+        lead-in's start pose, that point is not part of the desired path and is left out."""
+        wp = np.asarray(plan.waypoints, dtype=float)
+        if plan.lead_in and wp.shape[0] >= 3 and np.linalg.norm(wp[0] - np.asarray(plan.position)[0]) < 1e-6:
+            wp = wp[1:]
+        return Reference.from_arrays(plan.t, plan.position, wp, plan.segment, plan.lead_in)
 
     # -- timing ----------------------------------------------------------------------------
     @property

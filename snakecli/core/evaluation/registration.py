@@ -11,8 +11,9 @@ The recipe of ``TRACKER.md``:
    ``soft_l1`` loss;
 5. symmetry: the path may look the same under 90° turns about its normal and under flips (a square
    does). Each such copy of the solution is refined too and the one that agrees best with the
-   trial's timing (RMS of ‖q(t) − r(t)‖ against the planned trajectory) is kept; the shape alone
-   never decides.
+   trial's timing (RMS of ‖q(t) − r(t)‖ against the whole planned trajectory, lead-in included,
+   which also tells the side of the plane the robot came from) is kept; the shape alone never
+   decides.
 """
 
 from __future__ import annotations
@@ -51,7 +52,7 @@ class Registration:
         robot_from_tracker: the transform found.
         time_offset_s: refined offset, ``t_trial = t_recording − time_offset_s``.
         contour_rms_mm: RMS point-to-path distance of the path-phase points after registration.
-        timing_rms_mm: RMS of ‖q(t) − r(t)‖ against the planned trajectory.
+        timing_rms_mm: RMS of ‖q(t) − r(t)‖ against the whole planned trajectory (lead-in too).
         points_used: path-phase points used.
         candidates: every symmetric start tried, the chosen one first.
     """
@@ -133,14 +134,30 @@ def refine(p: np.ndarray, waypoints: np.ndarray, start: Rigid, *, loss: str = "s
     c = q0.mean(axis=0)
     q0c = q0 - c
 
-    def moved(x: np.ndarray) -> np.ndarray:
-        return q0c @ Rotation.from_rotvec(x[:3]).as_matrix().T + c + x[3:]
+    cache: dict[str, np.ndarray] = {}
+
+    def evaluate(x: np.ndarray) -> None:
+        if "x" in cache and np.array_equal(cache["x"], x):
+            return
+        rv = q0c @ Rotation.from_rotvec(x[:3]).as_matrix().T
+        cp = point_to_polyline(rv + c + x[3:], waypoints)
+        diff = rv + c + x[3:] - cp.point
+        d = cp.distance
+        n = np.where(d[:, None] > 0, diff / np.where(d > 0, d, 1.0)[:, None], 0.0)
+        cache.update(x=x.copy(), d=d, jac=np.hstack([np.cross(rv, n), n]))
 
     def resid(x: np.ndarray) -> np.ndarray:
-        return point_to_polyline(moved(x), waypoints).distance
+        evaluate(x)
+        return cache["d"]
+
+    def jac(x: np.ndarray) -> np.ndarray:
+        # d(distance)/d(rotation vector) taken at the current rotation (the exact derivative
+        # differs by an invertible factor, so the stationary points are the same)
+        evaluate(x)
+        return cache["jac"]
 
     scale = max(float(np.sqrt(np.mean(np.sum(q0c ** 2, axis=1)))), 1.0)
-    res = least_squares(resid, np.zeros(6), loss=loss, f_scale=f_scale_mm, max_nfev=max_nfev,
+    res = least_squares(resid, np.zeros(6), jac=jac, loss=loss, f_scale=f_scale_mm, max_nfev=max_nfev,
                         x_scale=np.array([1.0 / scale] * 3 + [1.0] * 3), method="trf")
     dR = Rotation.from_rotvec(res.x[:3]).as_matrix()
     delta = Rigid(dR, c - dR @ c + res.x[3:])
@@ -186,6 +203,10 @@ def register(t_rec: np.ndarray, p_rec: np.ndarray, reference: Reference, *, time
             f"(need {MIN_POINTS}); check the time alignment or --time-offset"
         )
     p, ts = p_rec[sel], t_trial[sel]
+    # timing is judged on the whole planned trajectory (lead-in included): the lead-in tells
+    # the side of the plane the robot came from, which the square alone cannot
+    span = (t_trial >= reference.t[0]) & (t_trial <= reference.t[-1])
+    pw, tw = p_rec[span], t_trial[span]
     start = initial_guess(p, ts, reference, step_s=step_s)
     base = refine(p, reference.waypoints, start, loss=loss, f_scale_mm=f_scale_mm, max_nfev=max_nfev)
     plane = reference.path_plane()
@@ -203,21 +224,21 @@ def register(t_rec: np.ndarray, p_rec: np.ndarray, reference: Reference, *, time
     candidates = []
     q = base.apply(p)
     candidates.append(Candidate("found", float(np.sqrt(np.mean(point_to_polyline(q, reference.waypoints).distance ** 2))),
-                                timing_rms(q, ts, reference), base))
+                                timing_rms(base.apply(pw), tw, reference), base))
     for label, tr in copies:
         tr = refine(p, reference.waypoints, tr, loss=loss, f_scale_mm=f_scale_mm, max_nfev=max_nfev)
         q = tr.apply(p)
         candidates.append(Candidate(label, float(np.sqrt(np.mean(point_to_polyline(q, reference.waypoints).distance ** 2))),
-                                    timing_rms(q, ts, reference), tr))
+                                    timing_rms(tr.apply(pw), tw, reference), tr))
     candidates.sort(key=lambda c: c.timing_rms_mm)
     chosen = candidates[0].transform
     q_all = chosen.apply(p_rec)
-    offset = refine_time_offset(q_all[sel], t_rec[sel], reference, time_offset_s, window_s=time_window_s)
+    offset = refine_time_offset(q_all[span], t_rec[span], reference, time_offset_s, window_s=time_window_s)
     return Registration(
         robot_from_tracker=chosen,
         time_offset_s=offset,
         contour_rms_mm=candidates[0].contour_rms_mm,
-        timing_rms_mm=timing_rms(q_all[sel], t_rec[sel] - offset, reference),
+        timing_rms_mm=timing_rms(q_all[span], t_rec[span] - offset, reference),
         points_used=int(np.count_nonzero(sel)),
         candidates=tuple(candidates),
     )

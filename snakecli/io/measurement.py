@@ -1,0 +1,222 @@
+"""Measurement files (MCAP, kind ``measurement``) and the trial references they are judged by.
+
+Contract (``TRIAL_FORMAT.md``): topic ``/tracker/points``, one message a tracker row,
+``t`` (s since the trial's start after alignment; may be negative before it), ``position`` [3] mm
+in the tracker's frame, ``status`` (``ok`` or the tracker's flag), ``source_time`` (the time
+token as found in the export, or null); extra fields ``line`` (line in the export, or null).
+Metadata record ``snake.measurement``: ``source_file``, ``format``, ``units``, ``time_offset_s``
+(the export-clock time of the trial's start, relative to the export's first row), ``rate_hz``,
+``points`` (good points), ``dropped`` (rows not good: flagged or lost beam, whether or not they
+are in the file), plus ``time_alignment`` (``fit``, ``onset``, ``option``, ``truth`` or ``none``),
+``units_source``, ``time_source``, ``first_source_time``, ``trial`` and ``trial_sha256`` when aligned to
+a trial, and ``log_time_zero_s`` (log_time = (t − log_time_zero_s) ns, so it is never negative).
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Mapping
+
+import numpy as np
+
+from snakecli.errors import TrialFormatError
+from snakecli.io.mcapfile import TrialWriter, dumps, open_mcap, sha256_of
+
+TOPIC = "/tracker/points"
+SCHEMA_NAME = "snake.tracker.Point"
+POINT_SCHEMA: dict[str, Any] = {
+    "$schema": "https://json-schema.org/draft/2020-12/schema",
+    "title": SCHEMA_NAME,
+    "description": "One laser-tracker point of a measurement (snake measure).",
+    "type": "object",
+    "properties": {
+        "t": {"type": "number", "description": "s since the trial's start after time alignment"},
+        "position": {"type": "array", "items": {"type": "number"}, "minItems": 3, "maxItems": 3,
+                     "description": "x, y, z in the tracker's frame, mm"},
+        "status": {"type": "string", "description": "'ok' or the tracker's flag"},
+        "source_time": {"type": ["string", "null"], "description": "time stamp as found in the export"},
+        "line": {"type": ["integer", "null"], "description": "line number in the export"},
+    },
+    "required": ["t", "position", "status", "source_time"],
+}
+REQUIRED_META = ("source_file", "format", "units", "time_offset_s", "rate_hz", "points", "dropped")
+
+
+@dataclass(frozen=True)
+class Measurement:
+    """A measurement read back.
+
+    Attributes:
+        path: the file.  t: (n,) s.  position: (n, 3) mm, tracker frame.  status: (n,) str.
+        source_time: (n,) str or None.  meta: the ``snake.measurement`` record (strings).
+        snake: the ``snake`` record.  extra: other metadata records (e.g. ``snake.truth``).
+    """
+
+    path: Path
+    t: np.ndarray
+    position: np.ndarray
+    status: tuple[str, ...]
+    source_time: tuple[Any, ...]
+    meta: dict[str, str]
+    snake: dict[str, str]
+    extra: dict[str, dict[str, str]] = field(default_factory=dict)
+
+    @property
+    def ok(self) -> np.ndarray:
+        """(n,) bool, good points."""
+        return np.array([s == "ok" for s in self.status], dtype=bool)
+
+    @property
+    def dropped(self) -> int:
+        """Tracker-dropped rows (the metadata's count; at least the flagged rows in the file)."""
+        try:
+            d = int(self.meta["dropped"])
+        except (KeyError, ValueError):
+            d = 0
+        return max(d, int(np.count_nonzero(~self.ok)))
+
+    @property
+    def time_offset_s(self) -> float:
+        return float(self.meta.get("time_offset_s", "0") or 0.0)
+
+
+def write_measurement(path: str | os.PathLike, t: np.ndarray, position_mm: np.ndarray, status: list[str] | tuple[str, ...],
+                      source_time: list | tuple | None, meta: Mapping[str, Any], *, source: str | os.PathLike | None = None,
+                      lines: np.ndarray | None = None, extra_records: Mapping[str, Mapping[str, Any]] | None = None) -> Path:
+    """Write a measurement MCAP atomically (nothing is left on failure). Rows with non-finite
+    coordinates are not written (they are counted in ``meta['dropped']`` by the caller)."""
+    t = np.asarray(t, dtype=float)
+    P = np.asarray(position_mm, dtype=float)
+    keep = np.all(np.isfinite(P), axis=1) & np.isfinite(t)
+    missing = [k for k in REQUIRED_META if k not in meta]
+    if missing:
+        raise ValueError(f"measurement metadata lacks {missing}")
+    t_zero = float(min(0.0, t[keep].min())) if keep.any() else 0.0
+    with TrialWriter(path, kind="measurement", source=source) as w:
+        w.add_topic(TOPIC, SCHEMA_NAME, POINT_SCHEMA)
+        st = source_time if source_time is not None else [None] * len(t)
+        for k in np.nonzero(keep)[0]:
+            msg = {"t": float(t[k]), "position": [float(v) for v in P[k]], "status": str(status[k]),
+                   "source_time": None if st[k] is None else str(st[k]),
+                   "line": None if lines is None else int(lines[k])}
+            w.write_raw(TOPIC, int(round((t[k] - t_zero) * 1e9)), dumps(msg))
+        rec = {k: (v if isinstance(v, str) else json.dumps(v)) for k, v in meta.items()}
+        rec["log_time_zero_s"] = repr(t_zero)
+        w.add_metadata("snake.measurement", rec)
+        for name, data in (extra_records or {}).items():
+            w.add_metadata(name, data)
+    return Path(path)
+
+
+def read_measurement(path: str | os.PathLike) -> Measurement:
+    """Read a measurement MCAP and check its contract (:class:`TrialFormatError`)."""
+    f = open_mcap(path, kind="measurement")
+    if "snake.measurement" not in f.metadata:
+        raise TrialFormatError(f"{path}: metadata record snake.measurement is missing")
+    meta = f.metadata["snake.measurement"]
+    missing = [k for k in REQUIRED_META if k not in meta]
+    if missing:
+        raise TrialFormatError(f"{path}: snake.measurement lacks {', '.join(missing)}")
+    msgs = f.messages.get(TOPIC, [])
+    if not msgs:
+        raise TrialFormatError(f"{path}: topic {TOPIC} is missing or empty")
+    try:
+        t = np.array([m["t"] for m in msgs], dtype=float)
+        P = np.array([m["position"] for m in msgs], dtype=float).reshape(-1, 3)
+        status = tuple(str(m["status"]) for m in msgs)
+        stime = tuple(m.get("source_time") for m in msgs)
+    except (KeyError, TypeError, ValueError) as exc:
+        raise TrialFormatError(f"{path}: a {TOPIC} message lacks t, position [3] or status ({exc})") from None
+    order = np.argsort(t, kind="stable")
+    extra = {k: v for k, v in f.metadata.items() if k not in ("snake", "snake.measurement")}
+    return Measurement(path=Path(path), t=t[order], position=P[order], status=tuple(status[i] for i in order),
+                       source_time=tuple(stime[i] for i in order), meta=dict(meta), snake=dict(f.snake), extra=extra)
+
+
+# -- trial references ----------------------------------------------------------------------
+def load_reference(path: str | os.PathLike):
+    """The :class:`~snakecli.core.evaluation.Reference` of a plan trial (``snake plan`` output).
+
+    Uses :func:`snakecli.io.trial.read_plan` when it is available; otherwise reads ``/plan/task``
+    and the attached ``path.csv`` directly (the same contract).
+    """
+    from snakecli.core.evaluation.reference import Reference
+
+    try:
+        from snakecli.io.trial import read_plan  # type: ignore[attr-defined]
+    except ImportError:
+        read_plan = None
+    if read_plan is not None:
+        return Reference.from_plan(read_plan(path).plan)
+    f = open_mcap(path, kind="plan")
+    task = f.topic("/plan/task")
+    try:
+        t = np.array([m["t"] for m in task], dtype=float)
+        P = np.array([m["position"] for m in task], dtype=float)
+        seg = np.array([m.get("segment", 0) for m in task], dtype=np.int64)
+        lead = any(bool(m.get("lead_in", False)) for m in task)
+    except (KeyError, TypeError, ValueError) as exc:
+        raise TrialFormatError(f"{path}: /plan/task messages lack t or position ({exc})") from None
+    wp = _waypoints_from_attachment(f.attachments.get("path.csv"), path)
+    if wp is None:
+        on = P[seg > 0] if lead else P
+        wp = on
+    return Reference.from_arrays(t, P, wp, seg, lead)
+
+
+def _waypoints_from_attachment(data: bytes | None, path) -> np.ndarray | None:
+    if not data:
+        return None
+    rows = []
+    header: list[str] | None = None
+    for ln in data.decode("utf-8", "replace").splitlines():
+        s = ln.split("#", 1)[0].strip()
+        if not s:
+            continue
+        toks = [x.strip() for x in s.split(",")]
+        if header is None and not _all_numbers(toks):
+            header = [x.lower() for x in toks]
+            continue
+        try:
+            vals = [float(x) for x in toks]
+        except ValueError:
+            raise TrialFormatError(f"{path}: attachment path.csv has a bad row {s!r}") from None
+        if header is not None and all(k in header for k in ("x", "y", "z")):
+            rows.append([vals[header.index(k)] for k in ("x", "y", "z")])
+        else:
+            rows.append(vals[:3])
+    return np.array(rows, dtype=float) if len(rows) >= 2 else None
+
+
+def _all_numbers(toks: list[str]) -> bool:
+    try:
+        [float(x) for x in toks]
+        return True
+    except ValueError:
+        return False
+
+
+def load_tip_source(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray, str]:
+    """True tip for the simulated tracker: ``/sim/tip`` of a simulation, else ``/plan/task`` of a
+    plan. Returns t (K,) s, position (K, 3) mm (robot frame) and the kind."""
+    f = open_mcap(path, kind=("simulation", "plan"))
+    topic = "/sim/tip" if f.kind == "simulation" else "/plan/task"
+    msgs = f.topic(topic)
+    try:
+        t = np.array([m["t"] for m in msgs], dtype=float)
+        P = np.array([m["position"] for m in msgs], dtype=float).reshape(-1, 3)
+    except (KeyError, TypeError, ValueError) as exc:
+        raise TrialFormatError(f"{path}: {topic} messages lack t or position [3] ({exc})") from None
+    order = np.argsort(t, kind="stable")
+    t, P = t[order], P[order]
+    keep = np.concatenate([[True], np.diff(t) > 0])
+    if keep.sum() < 2:
+        raise TrialFormatError(f"{path}: {topic} has fewer than 2 samples")
+    return t[keep], P[keep], f.kind
+
+
+def trial_sha256(path: str | os.PathLike) -> str:
+    return sha256_of(path)

@@ -1,0 +1,101 @@
+"""`snake evaluate` on recordings made by `snake measure simulate` from plan trials."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from snakecli.cli.app import main
+from tests.cli.test_measure import make_plan_file
+
+
+@pytest.fixture(scope="module")
+def batch(tmp_path_factory):
+    d = tmp_path_factory.mktemp("batch")
+    plan = make_plan_file(d / "square.mcap")
+    recs = []
+    for s in (1, 2, 3):
+        out = d / f"trial{s}.mcap"
+        args = ["measure", "simulate", str(plan), "-o", str(out), "--seed", str(s), "--scatter", "0.4", "--bias", "0.8"]
+        if s == 2:
+            args += ["--beam-break", "25:1"]
+        assert main(args) == 0
+        recs.append(out)
+    return d, plan, recs
+
+
+def test_accuracy_json_schema_and_figures(batch, capsys, tmp_path):
+    d, plan, recs = batch
+    capsys.readouterr()
+    code = main(["evaluate", str(d / "trial*.mcap"), "--trial", str(plan), "--json", "--csv", str(tmp_path / "e.csv"),
+                 "--plot", str(tmp_path / "fig")])
+    assert code == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["schema"] == "snake.evaluate/1" and doc["mode"] == "accuracy"
+    assert [t["label"] for t in doc["trials"]] == ["trial1", "trial2", "trial3"]
+    for t in doc["trials"]:
+        for key in ("contour_error", "in_plane_error", "out_of_plane_error", "tracking_error"):
+            s = t[key]
+            assert {"n", "rmse_mm", "vve_mm2", "mean_mm", "std_mm", "median_mm", "min_mm", "max_mm", "dropped"} <= set(s)
+            assert s["rmse_mm"] ** 2 == pytest.approx(s["mean_mm"] ** 2 + s["vve_mm2"], rel=1e-9)
+        assert t["registered"] and 0.2 < t["contour_error"]["rmse_mm"] < 2.0
+        R = np.array(t["robot_from_tracker"]["rotation"])
+        np.testing.assert_allclose(R @ R.T, np.eye(3), atol=1e-9)
+    assert doc["trials"][1]["contour_error"]["dropped"] == 15  # 1 s at 15 Hz
+    rows = (tmp_path / "e.csv").read_text().splitlines()
+    assert rows[0].startswith("recording,index,t_s") and len(rows) == 1 + sum(t["contour_error"]["n"] for t in doc["trials"])
+    pngs = sorted(p.name for p in (tmp_path / "fig").iterdir())
+    assert pngs == sorted(f"trial{s}_{k}.png" for s in (1, 2, 3) for k in ("path", "error"))
+    assert all((tmp_path / "fig" / p).stat().st_size > 10_000 for p in pngs)
+
+
+def test_accuracy_table_uses_the_trial_named_at_measure_time(batch, capsys):
+    d, plan, recs = batch
+    capsys.readouterr()
+    assert main(["evaluate", str(recs[0])]) == 0
+    out = capsys.readouterr().out
+    assert "Accuracy" in out and "trial1" in out and "RMSE" in out and "VVE" in out
+
+
+def test_repeatability_matches_the_scatter(batch, capsys, tmp_path):
+    d, plan, recs = batch
+    capsys.readouterr()
+    assert main(["evaluate", "--repeatability", str(recs[1]), str(recs[2]), "--reference", str(recs[0]), "--json",
+                 "--plot", str(tmp_path)]) == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert doc["mode"] == "repeatability" and doc["match"] == "time"
+    for t in doc["trials"]:
+        # two trials with 0.4 mm RMS scatter each: about sqrt(2) * 0.4 apart
+        assert 0.3 < t["error"]["rmse_mm"] < 0.9 and t["shift_s"] == 0.0 and not t["registered"]
+    assert doc["trials"][0]["points"]["unmatched"] == 0
+    assert (tmp_path / "trial1&trial2_repeat.png").exists()
+    assert main(["evaluate", "--repeatability", *map(str, recs), "--match", "arclength"]) == 0
+
+
+def test_bad_input_is_one_line_and_writes_nothing(batch, capsys, tmp_path):
+    d, plan, recs = batch
+    csv = tmp_path / "e.csv"
+    cases = [
+        ["evaluate", str(tmp_path / "missing.mcap"), "--trial", str(plan), "--csv", str(csv)],
+        ["evaluate", str(recs[0]), str(recs[1]), "--trial", str(plan), "--trial", str(plan), "--trial", str(plan), "--csv", str(csv)],
+        ["evaluate", str(recs[0]), "--trial", str(recs[1]), "--csv", str(csv)],  # a measurement is not a plan
+        ["evaluate", str(plan), "--trial", str(plan), "--csv", str(csv)],  # a plan is not a measurement
+        ["evaluate", "--repeatability", str(recs[0]), "--csv", str(csv)],
+        ["evaluate", str(recs[0]), "--match", "nearest"],
+        ["evaluate", str(tmp_path / "nothing*.mcap")],
+    ]
+    capsys.readouterr()
+    for args in cases:
+        assert main(args) == 3, args
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and err.startswith("snake: ") and "Traceback" not in err
+    assert not csv.exists() and not list(tmp_path.iterdir())
+
+
+def test_recording_far_from_the_trial_is_a_clear_error(batch, capsys, tmp_path):
+    d, plan, recs = batch
+    assert main(["evaluate", str(recs[0]), "--trial", str(plan), "--time-offset", "500"]) == 3
+    assert "path phase" in capsys.readouterr().err
