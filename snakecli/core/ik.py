@@ -7,18 +7,23 @@ One DLS step, with the task scaled so both parts are lengths (orientation rows �
 where e_R is the rotation error (vee of the skew part of R_target R_currentᵀ, zero iff the
 orientations agree) and e_p the position error. Iterated from the previous sample's joints until
 ‖e_p‖ ≤ tol_p and ‖e_R‖ ≤ tol_R (or, after the iteration cap, ‖e_p‖ ≤ the acceptance tolerance,
-0.1 µm by default: near singular poses convergence is only linear). Joint limits (Chan & Dubey [34]): the weight of a joint that
+0.1 µm by default: near singular poses convergence is only linear). Near a singularity the
+damping is lowered Levenberg–Marquardt style (see :meth:`DLSSolver.solve`).
+Joint limits (Chan & Dubey [34]): the weight of a joint that
 moves toward its limit is divided by 1 + |∂H/∂θᵢ| with H = Σ (θmax−θmin)² / (4(θmax−θ)(θ−θmin));
 a joint that would pass its limit is clamped and frozen (weight → 0) for the rest of the sample.
 """
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.lib.stride_tricks import as_strided
+from scipy.linalg.lapack import dposv as _dposv
 
-from snakecli.core.kinematics import Chain
+from snakecli.core.kinematics import Chain, velocity_jacobian
 from snakecli.core.model import Geometry, IKSettings
 from snakecli.errors import Unreachable
 
@@ -47,7 +52,14 @@ def joint_limit_gradient(theta: np.ndarray, limit: float) -> np.ndarray:
 
 
 class DLSSolver:
-    """Damped-least-squares IK on one :class:`Chain`, holding position and orientation."""
+    """Damped-least-squares IK on one :class:`Chain`, holding position and orientation.
+
+    The hot loop of :meth:`solve` uses the scale identity
+    S(J W Jᵀ)S + λI = S(J W Jᵀ + λS⁻²)S with S = diag(ℓ, ℓ, ℓ, 1, 1, 1), so that
+    Δθ = W Jᵀ S (S J W Jᵀ S + λI)⁻¹ S e = W Jᵀ (J W Jᵀ + D)⁻¹ e,  D = diag(λ/ℓ², λ/ℓ², λ/ℓ², λ, λ, λ):
+    the same step as eq. (11) on the scaled task, with no scaling in the loop. The 6×6 system is
+    symmetric positive definite and solved by LAPACK ``dposv`` in place.
+    """
 
     def __init__(self, geometry: Geometry, settings: IKSettings, *, limit: float | None = None):
         self.chain = Chain(geometry)
@@ -58,6 +70,28 @@ class DLSSolver:
         self._scale = np.array([settings.orientation_scale] * 3 + [1.0] * 3)
         self._lam = settings.damping * np.eye(6)
         self._prev_grad = np.zeros(n2)
+        # -- buffers of the hot loop -----------------------------------------------------------
+        #: D = λ S⁻²: the damping of the unscaled 6×6 system
+        self._damp = settings.damping / self._scale**2
+        #: e (6,): (rotation error; position error) of the current iterate, unscaled
+        self._e = np.empty(6)
+        self._e_rot, self._e_pos = self._e[0:3], self._e[3:6]
+        #: ½·R_target with rows in the cyclic order (y, z, x, y, z) and columns in the chain's
+        #: axis order (x, z, y): E5 = this @ chain.tip_axes is R_t Rᵀ / 2 with both indices cyclic
+        self._rt5 = np.empty((5, 3))
+        #: E5 (5, 5) and its two off-diagonals: vee(R_t Rᵀ − R R_tᵀ)/2 = diag₋₁(E5) − diag₊₁(E5)
+        self._E5 = np.empty((5, 5))
+        self._E_lo = as_strided(self._E5.reshape(-1)[5:], shape=(3,), strides=(6 * 8,))
+        self._E_hi = as_strided(self._E5.reshape(-1)[1:], shape=(3,), strides=(6 * 8,))
+        #: D times the current damping factor (see the schedule in :meth:`solve`)
+        self._dampk = self._damp.copy()
+        #: the last accepted iterate (undone to when a step overshoots)
+        self._theta_prev = np.empty(n2)
+        #: J W (6, 2n), A = J W Jᵀ + D (6, 6) and its diagonal, Δθ (2n,)
+        self._JW = np.empty((6, n2))
+        self._A = np.empty((6, 6))
+        self._A_diag = as_strided(self._A.reshape(-1), shape=(6,), strides=(7 * 8,))
+        self._dtheta = np.empty(n2)
 
     # -- one step -----------------------------------------------------------------------------
     def step(self, theta: np.ndarray, e: np.ndarray, J: np.ndarray, w: np.ndarray, damping: float = 1.0) -> np.ndarray:
@@ -84,51 +118,83 @@ class DLSSolver:
         s = self.settings
         theta = np.array(theta0, dtype=float)
         w = self.weights(theta)
-        frozen = np.zeros(theta.shape, dtype=bool)
+        frozen = None
         lim = self.limit
-        e = np.empty(6)
-        # Damping schedule: the profile's λ (eq. 11) while the error shrinks fast; near a
-        # singularity (σ² ≪ λ in some direction) DLS only creeps, so λ is lowered
-        # Levenberg–Marquardt style, and raised again (step undone) if a step overshoots.
-        damping, prev_cost = 1.0, np.inf
-        prev_theta = theta.copy()
+        lim2 = lim * lim
+        tp2 = s.position_tolerance ** 2
+        tr2 = s.orientation_tolerance ** 2
+        # per-solve constants and locals of the hot loop (attribute look-ups cost ~30 ns each)
+        chain = self.chain
+        update, J, tip, axes = chain.update, chain.J, chain.tip, chain.tip_axes
+        rt5 = self._rt5
+        np.multiply(np.asarray(R_target, dtype=float)[_CYC], 0.5, out=rt5)
+        rt5[:] = rt5[:, _XZY]
+        p_t = np.asarray(p_target, dtype=float)
+        e, e_rot, e_pos = self._e, self._e_rot, self._e_pos
+        E5, E_lo, E_hi = self._E5, self._E_lo, self._E_hi
+        JW, A, A_diag, damp, dth = self._JW, self._A, self._A_diag, self._dampk, self._dtheta
+        damp[:] = self._damp
+        ell2 = s.orientation_scale ** 2
+        theta_prev = self._theta_prev
+        theta_prev[:] = theta
+        # Damping schedule: the profile's λ (eq. 11) while the error shrinks fast. Near a
+        # singularity (σ² ≪ λ in some direction, e.g. leaving the straight pose with an axial
+        # component) DLS only creeps, so the damping factor is lowered Levenberg–Marquardt
+        # style; a step that raises the scaled error ‖e‖² is undone and damped more.
+        factor, prev_cost = 1.0, math.inf
+        At = A.T  # A is symmetric: its transpose is the Fortran-ordered view LAPACK takes as is
+        dot, subtract, multiply, add = np.dot, np.subtract, np.multiply, np.add
+        ep2 = er2 = np.inf
         for it in range(s.max_iterations + 1):
-            R, p, J = self.chain.fk_jac(theta)
-            e[3:] = p_target - p
-            e[:3] = rotation_error(R_target, R)
-            ep = float(np.sqrt(e[3] ** 2 + e[4] ** 2 + e[5] ** 2))
-            er = float(np.sqrt(e[0] ** 2 + e[1] ** 2 + e[2] ** 2))
-            if ep <= s.position_tolerance and er <= s.orientation_tolerance:
-                return theta, IKStats(it, ep, er)
+            update(theta)
+            subtract(p_t, tip, out=e_pos)
+            ep2 = e_pos.dot(e_pos)
+            dot(rt5, axes, out=E5)
+            subtract(E_lo, E_hi, out=e_rot)
+            er2 = e_rot.dot(e_rot)
+            if ep2 <= tp2 and er2 <= tr2:
+                return theta, IKStats(it, math.sqrt(ep2), math.sqrt(er2))
             if it == s.max_iterations:
                 break
-            cost = ep * ep + (s.orientation_scale * er) ** 2  # the DLS objective ‖e‖² (scaled)
-            if cost > prev_cost:  # overshoot: undo, damp more
-                theta[:] = prev_theta
-                damping = min(damping * 10.0, 1e6)
-                R, p, J = self.chain.fk_jac(theta)
-                e[3:] = p_target - p
-                e[:3] = rotation_error(R_target, R)
+            cost = ep2 + ell2 * er2
+            if cost > prev_cost:  # overshoot: back to the last iterate, damp more
+                theta[:] = theta_prev
+                factor = min(factor * 10.0, 1e6)
+                multiply(self._damp, factor, out=damp)
+                update(theta)
+                subtract(p_t, tip, out=e_pos)
+                ep2 = e_pos.dot(e_pos)
+                dot(rt5, axes, out=E5)
+                subtract(E_lo, E_hi, out=e_rot)
+                er2 = e_rot.dot(e_rot)
             else:
-                if cost > 0.25 * prev_cost:  # slow progress: damp less
-                    damping = max(damping * 1e-3, 1e-15)
+                if cost > 0.25 * prev_cost and factor > 1e-15:  # slow progress: damp less
+                    factor *= 1e-3
+                    multiply(self._damp, factor, out=damp)
                 prev_cost = cost
-                prev_theta[:] = theta
-            Js = J * self._scale[:, None]
-            d = self.step(theta, e * self._scale, Js, w, damping)
-            theta += d
-            over = np.abs(theta) > lim
-            if over.any():
-                np.clip(theta, -lim, lim, out=theta)
-                frozen |= over
-                w = np.where(frozen, 1e-9 * self.base_w, w)
-        # not at the target tolerance after max_iterations: near a singularity (e.g. leaving the
-        # straight pose along its axis) convergence is linear; accept a residual ≪ 1 µm.
+                theta_prev[:] = theta
+            multiply(J, w, out=JW)
+            dot(JW, J.T, out=A)
+            add(A_diag, damp, out=A_diag)
+            _dposv(At, e, 0, 1, 1)  # e ← (J W Jᵀ + D)⁻¹ e
+            dot(e, JW, out=dth)
+            add(theta, dth, out=theta)
+            if theta.dot(theta) > lim2:  # ‖θ‖∞ ≤ ‖θ‖₂: only then look at single joints
+                over = np.abs(theta) > lim
+                if over.any():
+                    np.clip(theta, -lim, lim, out=theta)
+                    frozen = over if frozen is None else (frozen | over)
+                    w = np.where(frozen, 1e-9 * self.base_w, w)
+        er2 = float(e_rot.dot(e_rot))
+        ep = math.sqrt(ep2)
+        er = math.sqrt(er2)
+        # Not at the target tolerance after max_iterations: near singular poses convergence is
+        # only linear; accept a residual up to accept_tolerance (≪ 1 µm), else say why not.
         if ep <= s.accept_tolerance and er <= max(s.orientation_tolerance, s.accept_tolerance / s.orientation_scale):
             return theta, IKStats(s.max_iterations, ep, er)
         R, p, J = self.chain.fk_jac(theta)
         sv = np.linalg.svd(J * self._scale[:, None], compute_uv=False)
-        if frozen.any():
+        if frozen is not None and frozen.any():
             k = int(np.argmax(frozen))
             reason = "joint limit"
             detail = f"joint {k + 1} ({'alpha' if k % 2 == 0 else 'beta'}{k // 2 + 1}) held at its limit ±{np.degrees(lim):.1f} deg"
@@ -141,9 +207,27 @@ class DLSSolver:
         raise Unreachable(f"{what}: {reason}: {detail}; tip error {ep:.3g} mm, orientation error "
                           f"{np.degrees(er):.3g} deg", reason=reason)
 
+    def joint_velocities(self, thetas: np.ndarray, omega: np.ndarray, v: np.ndarray) -> np.ndarray:
+        """:meth:`joint_velocity` for N samples at once: thetas (N, 2n), omega, v (N, 3) → (N, 2n)."""
+        thetas = np.asarray(thetas, dtype=float)
+        sc = self._scale
+        J = velocity_jacobian(thetas, self.chain.geometry) * sc[:, None]  # (N, 6, 2n), scaled
+        xd = np.concatenate([omega, v], axis=-1) * sc
+        w = self.base_w / (1.0 + np.abs(joint_limit_gradient(thetas, self.limit)))
+        JW = J * w[:, None, :]
+        A = JW @ np.swapaxes(J, -1, -2)
+        A += self._lam
+        y = np.linalg.solve(A, xd[..., None])
+        return (np.swapaxes(JW, -1, -2) @ y)[..., 0]
+
     def joint_velocity(self, theta: np.ndarray, omega: np.ndarray, v: np.ndarray) -> np.ndarray:
         """Velocity-level inverse: θ̇ = W Jᵀ (J W Jᵀ + λI)⁻¹ (ℓω; v), rad/s for ω rad/s, v mm/s."""
         _R, _p, J = self.chain.fk_jac(theta)
         xd = np.concatenate([omega, v]) * self._scale
         w = self.base_w / (1.0 + np.abs(joint_limit_gradient(theta, self.limit)))
         return self.step(theta, xd, J * self._scale[:, None], w)
+
+
+#: R_target rows → cyclic order (y, z, x, y, z); chain axis order (x, z, y) → R columns
+_CYC = np.array([1, 2, 0, 1, 2])
+_XZY = np.array([0, 2, 1])

@@ -21,6 +21,8 @@ Two implementations: the batched functions (any number of configurations at once
 from __future__ import annotations
 
 import numpy as np
+from numpy.lib.stride_tricks import as_strided
+from scipy.linalg.lapack import dtbtrs as _dtbtrs
 
 from snakecli.core.model import Geometry
 from snakecli.core.so3 import rot_x, rot_y, skew
@@ -173,79 +175,141 @@ def _exp_twist(xi: np.ndarray, angle: float) -> np.ndarray:
 # The fast per-call engine
 # --------------------------------------------------------------------------------------------
 class Chain:
-    """Forward kinematics and J_h of one configuration at a time, without per-call allocation.
+    """Forward kinematics and J_h of one configuration at a time: ~11 numpy calls, no allocation.
 
-    ``fk_jac(θ)`` returns views into internal buffers (copy them to keep): tip rotation (3, 3),
-    tip position (3,) mm and J_h (6, 2n). Same numbers as :func:`forward_kinematics` and
-    :func:`velocity_jacobian` to rounding.
+    ``fk_jac(θ)`` returns the tip rotation (3, 3), the tip position (3,) mm and J_h (6, 2n), same
+    numbers as :func:`forward_kinematics` and :func:`velocity_jacobian` to rounding. The position
+    and J_h are views into internal buffers (copy them to keep); the rotation is a fresh copy.
+
+    How it works. Write Cᵢ = (R₁⋯Rᵢ)ᵀ: its rows are frame i's axes in world coordinates, and
+    Cᵢ = Rᵢᵀ Cᵢ₋₁. The joint centre cᵢ₊₁ = cᵢ + sᵢ·(z row of Cᵢ), sᵢ = p (i < n), sₙ = t (tip).
+    So Yᵢ = [Cᵢ; cᵢ₊₁] (4 rows) obeys the linear recursion Yᵢ = Gᵢ Yᵢ₋₁ with
+    Gᵢ = [[Rᵢᵀ, 0], [sᵢ·(z row of Rᵢᵀ), 1]], Y₀ = [I; c₁]. All n+1 blocks are the solution of one
+    block-bidiagonal unit lower-triangular system (I − N) Y = [Y₀; 0; …] (N holds G₁..Gₙ on its
+    block sub-diagonal): one banded LAPACK solve (``dtbtrs``, bandwidth 7) replaces the 12 chained
+    3×3 products — forward substitution on it performs exactly those products.
+
+    Layout tricks (all views are made once, here):
+      * rows of each 4-row block are ordered (x axis, z axis, y axis, position) so that the joint
+        axes ω of α₁, β₁, α₂, … (y axis of frame i−1, x axis of frame i) are every 2nd row;
+      * columns hold world components in the cyclic order (y, z, x, y, z), so that a cross
+        product ω × r is  ω[0:3]·r[1:4] − ω[1:4]·r[0:3]  (two shifted windows, no fancy index),
+        and (x, y, z) is the window [2:5]; columns 5:8 receive ṗ = ω × (tip − cᵢ), so J_h is the
+        plain slice ``Y[2:4n+2:2, 2:8].T``;
+      * sin/cos/−sin of every angle come from one ``sin(θ + phase)`` call, laid out so that the
+        entries of −Gᵢ are filled by one broadcast product and two copies into strided views of
+        the band storage.
     """
+
+    # phases per joint (rows α, β) → sin(θ + phase), see _fill; amplitude s on two β entries
+    _H = np.pi / 2
 
     def __init__(self, geometry: Geometry):
         n = geometry.sections
         self.geometry = geometry
         self.n = n
-        self._p = geometry.pitch
-        self._t = geometry.tool_offset
-        self._c1 = np.array([0.0, 0.0, geometry.base_to_first_joint])
-        # angles (α, α+π/2, β, β+π/2) → sin → (sα, cα, sβ, cβ), then the four products
-        self._idx4 = np.repeat(np.arange(2 * n).reshape(n, 2), 2, axis=1)
-        self._off4 = np.tile([0.0, np.pi / 2, 0.0, np.pi / 2], (n, 1))
-        self._G = np.zeros((n, 11))  # sα cα sβ cβ | sαsβ sαcβ cαsβ cαcβ | 0 −sα −sβ
-        self._Gtrig = self._G[:, 0:4]
-        self._Gprod = self._G[:, 4:8].reshape(n, 2, 2)
-        assert np.shares_memory(self._Gprod, self._G)
-        # R = [[cα, sα sβ, sα cβ], [0, cβ, −sβ], [−sα, cα sβ, cα cβ]]
-        self._idx9 = np.array([1, 4, 5, 8, 3, 10, 9, 6, 7])
-        self._local = np.empty((n, 9))
-        self._cum = [np.empty((n + 1, 3, 3)), np.empty((n + 1, 3, 3))]
-        for c in self._cum:
-            c[0] = np.eye(3)
-        self._steps = [s for s in (1, 2, 4, 8, 16, 32, 64) if s < n + 1]
-        self._pts = np.empty((n + 1, 3))
-        self._W = np.empty((n, 2, 3))
-        self._lever = np.empty((n, 1, 3))
-        self._V = np.empty((n, 2, 3))
-        self._tmp = np.empty((n, 2, 3))
-        self._J = np.empty((6, 2 * n))
-        self._i120 = np.array([1, 2, 0])
-        self._i201 = np.array([2, 0, 1])
-        self._a = np.empty((n, 2, 3))
-        self._b = np.empty((n, 1, 3))
+        p, t = geometry.pitch, geometry.tool_offset
+        H = self._H
+        nr = 4 * (n + 1)  # rows of the system: n+1 blocks of 4
+        self._nrows = nr
+        f8 = 8  # bytes per float64
+
+        #: phase added to each angle before one np.sin: row α → (sα, cα, −cα, sα, ·, ·);
+        #: row β → (−cβ, −sβ, −s·cβ, sβ, −cβ, s·sβ) after the amplitude below
+        self._phase = np.tile(np.array([[0.0, H, 3 * H, 0.0, 0.0, 0.0],
+                                        [3 * H, 2 * H, 3 * H, 0.0, 3 * H, 0.0]]), (n, 1))
+        #: amplitude multiplying the sines: sᵢ on the two entries that fill −Gᵢ's position row
+        self._amp = np.ones((2 * n, 6))
+        self._amp[1::2, 2] = p
+        self._amp[1::2, 5] = p
+        self._amp[-1, 2] = t
+        self._amp[-1, 5] = t
+        #: trig buffer (2n, 6): rows α₁, β₁, α₂, …; columns as in ``_phase``
+        self._trig = np.empty((2 * n, 6))
+        ta, tb = self._trig[0::2], self._trig[1::2]
+
+        #: band storage (LAPACK 'L', kd = 7) of the unit lower-triangular I − N, Fortran order:
+        #: AB[d, j] = (I − N)[j + d, j]; the diagonal row d = 0 is not referenced (diag='U')
+        self._ab = np.zeros((8, nr), order="F")
+        ab_flat = self._ab.reshape(-1, order="F")
+        #: view of the n blocks −Gᵢ (i = 1..n): [i−1, a, b] ↔ (I − N)[4i + a, 4(i−1) + b]
+        self._negG = as_strided(ab_flat[4:], shape=(n, 4, 4), strides=(32 * f8, f8, 7 * f8))
+        self._negG[:, 3, 3] = -1.0  # the homogeneous 1 of Gᵢ
+        #: targets of the three fill operations (rows/cols in the order x, z, y, position):
+        #: rows z, y, pos × cols x, z ← −(cβ, sβ, s·cβ) ⊗ (sα, cα)
+        self._g_prod = self._negG[:, 1:4, 0:2]
+        self._t_prod_b = tb[:, 0:3, None]
+        self._t_prod_a = ta[:, None, 0:2]
+        #: row x, cols x, z ← −(cα, −sα)
+        self._g_row0 = self._negG[:, 0, 0:2]
+        self._t_row0 = ta[:, 2:4]
+        #: rows z, y, pos, col y ← −(−sβ, cβ, −s·sβ)
+        self._g_col2 = self._negG[:, 1:4, 2]
+        self._t_col2 = tb[:, 3:6]
+
+        #: right-hand side Y₀ of the system (4(n+1), 5): block 0 = [I; c₁], the rest 0
+        #: Y (4(n+1), 8) Fortran order: the solution, columns (y, z, x, y, z | ṗ of J_h)
+        self._y0 = np.zeros((nr, 5), order="F")
+        cyc = {0: (2,), 1: (0, 3), 2: (1, 4)}  # world component x, y, z → columns
+        c1 = (0.0, 0.0, geometry.base_to_first_joint)
+        for row, comp in ((0, 0), (1, 2), (2, 1)):  # block 0 = [I; c₁] in row order x, z, y
+            for col in cyc[comp]:
+                self._y0[row, col] = 1.0
+        for comp in range(3):
+            for col in cyc[comp]:
+                self._y0[3, col] = c1[comp]
+        self._y = np.zeros((nr, 8), order="F")
+        Y = self._y
+        #: the five columns the banded solve works on (F-contiguous: no copy in the wrapper)
+        self._y5 = Y[:, 0:5]
+        assert self._y5.flags.f_contiguous
+        #: J_h (6, 2n): rows (ω; ṗ) of joint j = row 2 + 2j of Y, columns 2:8
+        self.J = Y[2:4 * n + 2:2, 2:8].T
+        #: tip position (3,) mm: the position row of block n, window (x, y, z)
+        self.tip = Y[4 * n + 3, 2:5]
+        #: tip axes as rows (x, z, y) with columns (y, z, x, y, z): used by the IK's rotation error
+        self.tip_axes = Y[4 * n:4 * n + 3, 0:5]
+        #: joint centres c₁..cₙ (rows 3, 7, …) and the tip, columns (y, z, x, y, z)
+        self._centres = Y[3:4 * n:4, 0:5]
+        self._tip5 = Y[4 * n + 3, 0:5]
+        #: levers r_k = tip − c_k of the n sections, (n, 5) cyclic columns
+        self._lever = np.empty((n, 5))
+        yflat = Y.reshape(-1, order="F")
+        col = nr * f8  # stride between columns of Y
+        #: the two shifted windows of ω (joint j = 2k + a at row 2 + 4k + 2a): [s, k, a, c] = ω[s + c]
+        self._w_win = as_strided(yflat[2:], shape=(2, n, 2, 3), strides=(col, 4 * f8, 2 * f8, col))
+        #: the matching windows of the lever, repeated for both joints of a section: r[1 − s + c]
+        lev = self._lever
+        self._r_win = as_strided(lev.reshape(-1)[1:], shape=(2, n, 2, 3),
+                                 strides=(-f8, 5 * f8, 0, f8))
+        #: the two products ω[0:3]·r[1:4] and ω[1:4]·r[0:3], (2, n, 2, 3)
+        self._cross = np.empty((2, n, 2, 3))
+        self._cross0, self._cross1 = self._cross[0], self._cross[1]
+        #: ṗ columns of J_h as (n, 2, 3)
+        self._pdot = as_strided(yflat[2 + 5 * nr:], shape=(n, 2, 3), strides=(4 * f8, 2 * f8, col))
+        self._axes_xyz = Y[4 * n:4 * n + 3, 2:5]  # rows (x, z, y), components (x, y, z)
+        assert np.shares_memory(self._negG, self._ab) and np.shares_memory(self._pdot, Y)
+        assert np.shares_memory(self._r_win, lev)
+
+    def update(self, theta: np.ndarray) -> None:
+        """Compute everything for θ (2n,) into the buffers ``J``, ``tip``, ``tip_axes``."""
+        trig = self._trig
+        np.add(theta[:, None], self._phase, out=trig)
+        np.sin(trig, out=trig)
+        np.multiply(trig, self._amp, out=trig)
+        np.multiply(self._t_prod_b, self._t_prod_a, out=self._g_prod)
+        np.copyto(self._g_row0, self._t_row0)
+        np.copyto(self._g_col2, self._t_col2)
+        np.copyto(self._y5, self._y0)
+        _dtbtrs(self._ab, self._y5, b"L", b"N", b"U", 1)
+        np.subtract(self._tip5, self._centres, out=self._lever)
+        np.multiply(self._w_win, self._r_win, out=self._cross)
+        np.subtract(self._cross0, self._cross1, out=self._pdot)
 
     def fk_jac(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        n = self.n
-        G = self._G
-        np.sin(theta[self._idx4] + self._off4, out=self._Gtrig)
-        np.multiply(self._Gtrig[:, 0:2, None], self._Gtrig[:, None, 2:4], out=self._Gprod)
-        np.negative(self._Gtrig[:, 0:3:2], out=G[:, 9:11])
-        local = np.take(G, self._idx9, axis=1, out=self._local).reshape(n, 3, 3)
-        # prefix product by doubling (Hillis–Steele): log2(n+1) batched matmuls
-        src, dst = self._cum
-        src[1:] = local
-        for s in self._steps:
-            dst[:s] = src[:s]
-            np.matmul(src[: n + 1 - s], src[s:], out=dst[s:])
-            src, dst = dst, src
-        cum = src
-        pts = self._pts
-        np.cumsum(cum[1:, :, 2], axis=0, out=pts[1:])
-        pts[1:] *= self._p
-        pts[1:] += self._c1
-        pts[0] = self._c1
-        tip = pts[n] + (self._t - self._p) * cum[n, :, 2]
-        pts[n] = tip
-        # angular parts
-        W = self._W
-        W[:, 0, :] = cum[:n, :, 1]
-        W[:, 1, :] = cum[1:, :, 0]
-        np.subtract(tip, pts[:n], out=self._lever[:, 0, :])
-        L = self._lever
-        # cross product ω × r
-        V = self._V
-        np.multiply(W[..., self._i120], L[..., self._i201], out=V)
-        np.multiply(W[..., self._i201], L[..., self._i120], out=self._tmp)
-        V -= self._tmp
-        J = self._J
-        J[:3] = W.reshape(2 * n, 3).T
-        J[3:] = V.reshape(2 * n, 3).T
-        return cum[n], tip, J
+        """Tip rotation (3, 3) (a copy), tip position (3,) mm and J_h (6, 2n) (views) at θ."""
+        self.update(np.asarray(theta, dtype=float))
+        return self._axes_xyz[_XZY_TO_XYZ].T.copy(), self.tip, self.J
+
+
+_XZY_TO_XYZ = np.array([0, 2, 1])

@@ -164,7 +164,7 @@ def plan_two_level(robot: Robot, path: PathSpec, *, progress: Progress | None = 
         iters[k] = st.iterations
         if progress is not None and (k % every == 0 or k == N - 1):
             progress(k + 1, N)
-    theta_dot = np.stack([solver.joint_velocity(thetas[k], task.omega[k], task.velocity[k]) for k in range(N)])
+    theta_dot = solver.joint_velocities(thetas, task.omega, task.velocity)  # batched over the N samples
     info = {
         "segment_durations_s": task.grid_durations.tolist(),
         "segment_optimal_durations_s": task.durations.tolist(),
