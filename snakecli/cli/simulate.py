@@ -1,12 +1,229 @@
-"""`snake simulate` (not built yet)."""
+"""``snake simulate TRIAL.mcap [TRIAL2.mcap ...]``: play trials through the robot model and compare them.
+
+parse → :func:`snakecli.core.simulation.simulate` per trial (+ :func:`~snakecli.core.simulation.compare`)
+→ write simulation MCAPs (:mod:`snakecli.io.simulation`) → render tables / JSON, figures
+(:mod:`snakecli.cli.plots_sim`). Every input is checked before anything is written; each output
+file is written atomically.
+"""
 
 from __future__ import annotations
 
+from pathlib import Path
+from typing import Annotated, Any, Optional
+
 import typer
+
+#: The paper's §IV figures, shown next to ours.
+PAPER = {
+    "motor_ratio": 0.176,  # max motor acceleration, two-level / iterative (34,000 vs < 6,000 deg/s²)
+    "joint_iterative_deg_s2": 3.3,
+    "joint_two_level_deg_s2": 0.7,
+    "joint_reduction": 0.787,
+}
+
+
+def parse_sections(text: str) -> tuple[int, ...]:
+    """``"2,5"`` → (2, 5); raises InputError on anything else."""
+    from snakecli.errors import InputError
+
+    try:
+        out = tuple(int(x) for x in text.split(",") if x.strip())
+    except ValueError:
+        raise InputError(f"--sections: expected section numbers like 2,5, got {text!r}") from None
+    if not out:
+        raise InputError("--sections: give at least one section number, e.g. 2,5")
+    return out
+
+
+def default_sim_output(trial: Path) -> Path:
+    """``square.plan.mcap`` → ``square.plan.sim.mcap`` (next to the trial)."""
+    name = trial.name[:-5] if trial.name.endswith(".mcap") else trial.name
+    return trial.with_name(f"{name}.sim.mcap")
 
 
 def register(app: typer.Typer) -> None:
-    @app.command("simulate", help="(not built yet) see README.")
-    def _cmd() -> None:
-        typer.echo("snake simulate: not built yet in this version", err=True)
-        raise typer.Exit(2)
+    @app.command("simulate")
+    def simulate_cmd(
+        trials: Annotated[list[Path], typer.Argument(help="Plan trial files (.mcap) from `snake plan`.", show_default=False)],
+        plot: Annotated[Optional[Path], typer.Option("--plot", help="Write PNG figures into this folder.")] = None,
+        sections: Annotated[str, typer.Option("--sections", help="Sections (1-based) whose motors, joints and cables are plotted and compared.")] = "2,5",
+        output: Annotated[Optional[Path], typer.Option("--output", "-o", help="Simulation file to write (one trial only).", show_default="TRIAL.sim.mcap next to each trial")] = None,
+        json_out: Annotated[bool, typer.Option("--json", help="Print the figures as JSON on stdout.")] = False,
+        rate_ms: Annotated[int, typer.Option("--rate-ms", help="Interpolation period of the drive, ms (EPOS2: 1).")] = 1,
+        record_ms: Annotated[Optional[int], typer.Option("--record-ms", help="Write /sim/tip and /sim/motors every this many ms (a multiple of --rate-ms).", show_default="--rate-ms")] = None,
+        extras_ms: Annotated[int, typer.Option("--extras-ms", help="Write /sim/joints and /sim/cables every this many ms; 0 leaves them out.")] = 10,
+        no_write: Annotated[bool, typer.Option("--no-write", help="Do not write simulation files (report and figures only).")] = False,
+    ) -> None:
+        """Simulate trials through motors → cables → joints → tip (EPOS2 PVT at 1 ms) and compare them."""
+        from snakecli.cli.common import print_json
+        from snakecli.errors import InputError
+
+        if not trials:
+            raise InputError("give at least one trial file")
+        if rate_ms < 1:
+            raise InputError(f"--rate-ms must be a whole number of ms >= 1, got {rate_ms}")
+        rec = rate_ms if record_ms is None else record_ms
+        if rec < rate_ms or rec % rate_ms:
+            raise InputError(f"--record-ms must be a multiple of --rate-ms ({rate_ms}), got {rec}")
+        if extras_ms < 0 or (extras_ms and (extras_ms < rate_ms or extras_ms % rate_ms)):
+            raise InputError(f"--extras-ms must be 0 or a multiple of --rate-ms ({rate_ms}), got {extras_ms}")
+        if output is not None and len(trials) > 1:
+            raise InputError("-o/--output names one file: give one trial, or leave -o out to write TRIAL.sim.mcap next to each")
+        secs = parse_sections(sections)
+        result = run(trials, rate_ms=rate_ms, sections=secs, quiet=json_out)
+        outputs: list[str | None] = []
+        if not no_write:
+            from snakecli.io.simulation import write_simulation
+
+            for (trial, loaded, sim) in result["runs"]:
+                out = output or default_sim_output(trial)
+                meta = {"profile_name": loaded.profile.name, "path_name": loaded.metadata.get("path_name", ""),
+                        "source_trial": trial.name, "control_period_s": loaded.metadata.get("control_period_s", "")}
+                if "tolerance_mm" in loaded.metadata:
+                    meta["tolerance_mm"] = loaded.metadata["tolerance_mm"]
+                write_simulation(sim, out, source=trial, metadata=meta,
+                                 attachments={"profile.yaml": ("application/yaml", loaded.profile.text.encode()),
+                                              "path.csv": ("text/csv", loaded.path_text.encode())},
+                                 record_every=rec // rate_ms, extras_every=(extras_ms // rate_ms) or None)
+                outputs.append(str(out))
+        else:
+            outputs = [None] * len(result["runs"])
+        figures: list[str] = []
+        if plot is not None:
+            from snakecli.cli.plots_sim import write_figures
+
+            labels = [_label(t, s) for (t, _l, s) in result["runs"]]
+            figures = [str(p) for p in write_figures([s for (_t, _l, s) in result["runs"]], labels, plot, sections=secs)]
+        report = {
+            "trials": [{"trial": str(t), "output": o, "summary": s.summary} for (t, _l, s), o in zip(result["runs"], outputs)],
+            "comparison": result["comparison"],
+            "figures": figures,
+            "paper": PAPER,
+        }
+        if json_out:
+            print_json(_clean(report))
+        else:
+            render(report, [_label(t, s) for (t, _l, s) in result["runs"]], secs)
+
+
+def run(trials: list[Path], *, rate_ms: int, sections: tuple[int, ...], quiet: bool) -> dict[str, Any]:
+    """Load every trial (all checked first), simulate each, compare. Returns runs and comparison."""
+    from snakecli.core.simulation import compare, simulate
+    from snakecli.errors import InputError
+    from snakecli.io.trial import read_plan
+
+    loaded = [read_plan(t) for t in trials]
+    for t, lp in zip(trials, loaded):
+        n = lp.profile.robot.geometry.sections
+        bad = [s for s in sections if not 1 <= s <= n]
+        if bad:
+            raise InputError(f"--sections: {t} has sections 1..{n}, not {bad[0]}")
+    runs = []
+    for t, lp in zip(trials, loaded):
+        if quiet:
+            sim = simulate(lp.plan, lp.profile.robot, rate=rate_ms / 1000.0)
+        else:
+            from snakecli.cli.common import err_console
+
+            with err_console.status(f"simulating {t.name} ({lp.plan.method}, {lp.plan.duration:.1f} s at {rate_ms} ms)"):
+                sim = simulate(lp.plan, lp.profile.robot, rate=rate_ms / 1000.0)
+        runs.append((t, lp, sim))
+    return {"runs": runs, "comparison": compare([s.summary for (_t, _l, s) in runs], sections=sections)}
+
+
+def _label(trial: Path, sim) -> str:
+    tol = sim.summary.get("tolerance_mm")
+    return f"{sim.method}" + (f" SP {tol:g} mm" if tol is not None else "") + f" ({trial.name})"
+
+
+def _clean(v: Any) -> Any:
+    import math
+
+    if isinstance(v, float):
+        return v if math.isfinite(v) else None
+    if isinstance(v, dict):
+        return {k: _clean(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_clean(x) for x in v]
+    return v
+
+
+def _f(v: Any, fmt: str = ".4g", unit: str = "") -> str:
+    import math
+
+    if v is None or (isinstance(v, float) and not math.isfinite(v)):
+        return "—"
+    return f"{v:{fmt}}{(' ' + unit) if unit else ''}"
+
+
+ROWS: list[tuple[str, str, str, str]] = [
+    ("time_to_complete_s", "time to complete", ".2f", "s"),
+    ("contour_rmse_mm", "contour error RMSE", ".4g", "mm"),
+    ("contour_max_mm", "contour error max", ".4g", "mm"),
+    ("in_plane_max_mm", "  in-plane max", ".4g", "mm"),
+    ("out_of_plane_max_mm", "  out-of-plane max", ".4g", "mm"),
+    ("via_point_max_mm", "via-point error max", ".4g", "mm"),
+    ("via_point_mean_mm", "via-point error mean", ".4g", "mm"),
+    ("tip_peak_speed_mm_s", "tip peak speed", ".3f", "mm/s"),
+    ("motor_peak_velocity_deg_s", "motor velocity peak", ",.0f", "deg/s"),
+    ("motor_rms_velocity_deg_s", "motor velocity RMS", ",.0f", "deg/s"),
+    ("motor_peak_acceleration_deg_s2", "motor acceleration peak", ",.0f", "deg/s²"),
+    ("motor_rms_acceleration_deg_s2", "motor acceleration RMS", ",.0f", "deg/s²"),
+    ("path_motor_peak_acceleration_deg_s2", "  peak without lead-in", ",.0f", "deg/s²"),
+    ("joint_peak_velocity_deg_s", "joint velocity peak", ".3f", "deg/s"),
+    ("joint_rms_velocity_deg_s", "joint velocity RMS", ".3f", "deg/s"),
+    ("joint_peak_acceleration_deg_s2", "joint acceleration peak", ".3f", "deg/s²"),
+    ("joint_rms_acceleration_deg_s2", "joint acceleration RMS", ".3f", "deg/s²"),
+    ("path_joint_peak_acceleration_deg_s2", "  peak without lead-in", ".3f", "deg/s²"),
+    ("cable_peak_velocity_mm_s", "CLCS velocity peak", ".4f", "mm/s"),
+    ("cable_peak_acceleration_mm_s2", "CLCS acceleration peak", ".4f", "mm/s²"),
+    ("cable_rms_acceleration_mm_s2", "CLCS acceleration RMS", ".4f", "mm/s²"),
+    ("path_cable_peak_acceleration_mm_s2", "  peak without lead-in", ".4f", "mm/s²"),
+]
+
+
+def render(report: dict[str, Any], labels: list[str], sections: tuple[int, ...]) -> None:
+    """Rich tables: one column per trial, then the ratios the paper quotes."""
+    from rich.table import Table
+
+    from snakecli.cli.common import console
+
+    summaries = [tr["summary"] for tr in report["trials"]]
+    t = Table(title="snake simulate" + (" — side by side" if len(summaries) > 1 else ""), show_lines=False)
+    t.add_column("figure", style="bold")
+    for lab in labels:
+        t.add_column(lab, justify="right")
+    for key, label, fmt, unit in ROWS:
+        t.add_row(label, *[_f(s.get(key), fmt, unit) for s in summaries])
+    for key, label, fmt, unit in (("motor_peak_acceleration_deg_s2_per_section", "motor accel. peak", ",.0f", "deg/s²"),
+                                  ("joint_peak_acceleration_deg_s2_per_section", "joint accel. peak", ".3f", "deg/s²")):
+        for k in sections:
+            t.add_row(f"{label}, section {k}", *[_f(s[key][k - 1], fmt, unit) for s in summaries])
+    t.add_row("via-point errors", *[", ".join(f"{e:.3g}" for e in s["via_point_errors_mm"]) + " mm" for s in summaries])
+    t.add_row("simulation file", *[tr["output"] or "—" for tr in report["trials"]])
+    console.print(t)
+    comp = report["comparison"]
+    if comp.get("pairs"):
+        base = comp["baseline"]
+        r = Table(title=f"ratios to {labels[base]} (the paper: two-level as a fraction of iterative)")
+        r.add_column("figure", style="bold")
+        for p in comp["pairs"]:
+            r.add_column(labels[p["trial"]], justify="right")
+        r.add_column("paper", justify="right")
+        from snakecli.core.simulation import COMPARED
+
+        paper = {"motor_peak_acceleration_deg_s2": f"{PAPER['motor_ratio']:.1%}",
+                 "joint_peak_acceleration_deg_s2": f"{PAPER['joint_two_level_deg_s2'] / PAPER['joint_iterative_deg_s2']:.1%}",
+                 "cable_peak_acceleration_mm_s2": f"{PAPER['motor_ratio']:.1%}"}
+        for key, label, _u in COMPARED:
+            r.add_row(label, *[_f(p["ratios"].get(key), ".1%") for p in comp["pairs"]], paper.get(key, ""))
+        r.add_row("joint acceleration reduction", *[_f(p["joint_acceleration_reduction"], ".1%") for p in comp["pairs"]],
+                  f"{PAPER['joint_reduction']:.1%}")
+        if sections:
+            for key, label in (("motor_peak_acceleration_deg_s2", "max motor acceleration"),
+                               ("joint_peak_acceleration_deg_s2", "max joint acceleration")):
+                r.add_row(f"{label}, sections {','.join(map(str, sections))}",
+                          *[_f(p["sections"][key]["ratio"], ".1%") for p in comp["pairs"]], "")
+        console.print(r)
+    if report["figures"]:
+        console.print(f"figures: {len(report['figures'])} PNG in {Path(report['figures'][0]).parent}")

@@ -1,0 +1,204 @@
+"""Simulation files (kind ``simulation``): :func:`write_simulation` and :func:`read_simulation`.
+
+The contract is TRIAL_FORMAT.md: ``/sim/tip`` (``t``, ``position`` [3] mm, ``desired`` [3] mm,
+``error_mm``) and ``/sim/motors`` (``t``, ``position`` [3n] qc, ``velocity`` [3n] rpm,
+``acceleration`` [3n] deg/s²) at the simulation rate, a metadata record ``snake.summary`` with
+the report's figures (each value JSON), and ``source_sha256`` of the trial. Extra topics:
+``/sim/joints`` (angle rad, velocity rad/s, acceleration rad/s²) and ``/sim/cables`` (length mm,
+velocity mm/s, acceleration mm/s²); extra ``/sim/tip`` fields: ``velocity`` [3] mm/s,
+``in_plane_mm``, ``out_of_plane_mm`` (null when the path has no plane), ``segment``.
+
+``record_every`` thins the contract topics to every k-th simulation sample and ``extras_every``
+the extra ones (default: every 10th, i.e. 10 ms at 1 ms — the square at full rate on all four
+topics would be ~100 MB); the metadata says so (``record_period_ms``, ``extras_period_ms``). The
+summary is always computed from the full-rate simulation.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from snakecli.core.simulation import Simulation
+from snakecli.errors import TrialFormatError
+from snakecli.io.mcapfile import TrialWriter, dumps, open_mcap
+from snakecli.io.schemas import _T, _arr, _obj
+
+SIM_TIP = _obj("snake.sim.Tip", {
+    "t": _T,
+    "position": _arr("simulated tip position, mm (robot frame)", n=3),
+    "desired": _arr("closest point of the desired path, mm", n=3),
+    "error_mm": {"type": "number", "description": "contour error: distance to the desired path, mm"},
+    "velocity": _arr("simulated tip velocity, mm/s", n=3),
+    "in_plane_mm": {"type": ["number", "null"], "description": "in-plane part of the contour error, mm"},
+    "out_of_plane_mm": {"type": ["number", "null"], "description": "signed out-of-plane part (along the path plane's normal), mm"},
+    "segment": {"type": "integer", "description": "the plan's segment at this time"},
+})
+SIM_MOTORS = _obj("snake.sim.Motors", {
+    "t": _T,
+    "position": _arr("motor positions after PVT interpolation, whole quadcounts", "integer"),
+    "velocity": _arr("motor velocities (interpolation demand), rpm"),
+    "acceleration": _arr("motor accelerations at the shaft, deg/s^2"),
+})
+SIM_JOINTS = _obj("snake.sim.Joints", {
+    "t": _T,
+    "angle": _arr("joint angles recovered from the cable lengths, rad"),
+    "velocity": _arr("joint velocities, rad/s"),
+    "acceleration": _arr("joint accelerations, rad/s^2"),
+})
+SIM_CABLES = _obj("snake.sim.Cables", {
+    "t": _T,
+    "length": _arr("cable lengths from the motor positions, mm"),
+    "velocity": _arr("CLCS rate: cable velocities, mm/s"),
+    "acceleration": _arr("cable accelerations, mm/s^2"),
+})
+SIM_TOPICS = ("/sim/tip", "/sim/motors", "/sim/joints", "/sim/cables")
+
+
+def _nan_to_none(x: float) -> float | None:
+    return None if not math.isfinite(x) else x
+
+
+def write_simulation(sim: Simulation, out: str | Path, *, source: str | Path, metadata: dict[str, Any] | None = None,
+                     attachments: dict[str, tuple[str, bytes]] | None = None, record_every: int = 1,
+                     extras_every: int | None = 10) -> Path:
+    """Write ``sim`` as a simulation MCAP file (atomically: nothing is left on failure).
+
+    Args:
+        sim: the simulation (full rate).
+        out: file to write.
+        source: the trial file it was made from (its SHA-256 goes into ``source_sha256``).
+        metadata: extra ``snake`` metadata (method, profile_name, ...).
+        attachments: name → (media type, bytes), e.g. the trial's profile and path.
+        record_every: write every k-th sample on ``/sim/tip`` and ``/sim/motors`` (≥ 1).
+        extras_every: every k-th sample on ``/sim/joints`` and ``/sim/cables``; None: leave them out.
+    """
+    if record_every < 1 or (extras_every is not None and extras_every < 1):
+        raise ValueError("record_every and extras_every must be >= 1")
+    out = Path(out)
+    idx = _every(sim.t.shape[0], record_every)
+    extra_topics = extras_every is not None
+    xidx = _every(sim.t.shape[0], extras_every) if extra_topics else idx
+    meta: dict[str, Any] = {
+        "method": sim.method,
+        "rate_ms": repr(sim.rate * 1000.0),
+        "record_period_ms": repr(sim.rate * 1000.0 * record_every),
+        "samples": str(int(idx.size)),
+        "extras_period_ms": repr(sim.rate * 1000.0 * extras_every) if extra_topics else "none",
+        "waypoints": json.dumps(np.asarray(sim.waypoints).tolist()),
+    }
+    meta.update(metadata or {})
+    summary = {k: json.dumps(_jsonable(v)) for k, v in sim.summary.items()}
+    with TrialWriter(out, kind="simulation", metadata=meta, source=source) as w:
+        for name, (media, data) in (attachments or {}).items():
+            w.attach(name, media, data)
+        w.add_topic("/sim/tip", "snake.sim.Tip", SIM_TIP)
+        w.add_topic("/sim/motors", "snake.sim.Motors", SIM_MOTORS)
+        if extra_topics:
+            w.add_topic("/sim/joints", "snake.sim.Joints", SIM_JOINTS)
+            w.add_topic("/sim/cables", "snake.sim.Cables", SIM_CABLES)
+        t = sim.t[idx].tolist()
+        ns = np.rint(sim.t[idx] * 1e9).astype(np.int64).tolist()
+        tip, des, vel = (np.round(a[idx], 6).tolist() for a in (sim.tip, sim.desired, sim.tip_velocity))
+        err = np.round(sim.contour_error[idx], 9).tolist()
+        inp = np.round(sim.in_plane_error[idx], 9).tolist()
+        outp = np.round(sim.out_of_plane_error[idx], 9).tolist()
+        seg = sim.segment[idx].tolist()
+        mp = sim.motor_position[idx].tolist()
+        mv = np.round(sim.motor_velocity_rpm[idx], 3).tolist()
+        ma = np.round(sim.motor_acceleration_deg_s2[idx], 2).tolist()
+        for j in range(idx.size):
+            w.write_raw("/sim/tip", ns[j], dumps({"t": t[j], "position": tip[j], "desired": des[j], "error_mm": err[j],
+                                                  "velocity": vel[j], "in_plane_mm": _nan_to_none(inp[j]),
+                                                  "out_of_plane_mm": _nan_to_none(outp[j]), "segment": seg[j]}))
+            w.write_raw("/sim/motors", ns[j], dumps({"t": t[j], "position": mp[j], "velocity": mv[j], "acceleration": ma[j]}))
+        if extra_topics:
+            xt = sim.t[xidx].tolist()
+            xns = np.rint(sim.t[xidx] * 1e9).astype(np.int64).tolist()
+            ja, jv, jac = (np.round(a[xidx], 10).tolist() for a in (sim.joint_angle, sim.joint_velocity, sim.joint_acceleration))
+            cl, cv, cac = (np.round(a[xidx], 7).tolist() for a in (sim.cable_length, sim.cable_velocity, sim.cable_acceleration))
+            for j in range(xidx.size):
+                w.write_raw("/sim/joints", xns[j], dumps({"t": xt[j], "angle": ja[j], "velocity": jv[j], "acceleration": jac[j]}))
+                w.write_raw("/sim/cables", xns[j], dumps({"t": xt[j], "length": cl[j], "velocity": cv[j], "acceleration": cac[j]}))
+        w.add_metadata("snake.summary", summary)
+    return out
+
+
+def _every(m: int, k: int) -> np.ndarray:
+    """Indices 0, k, 2k, … of m samples, always with the last one."""
+    idx = np.arange(0, m, k)
+    return idx if idx[-1] == m - 1 else np.append(idx, m - 1)
+
+
+def _jsonable(v: Any) -> Any:
+    if isinstance(v, float):
+        return None if not math.isfinite(v) else v
+    if isinstance(v, dict):
+        return {k: _jsonable(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_jsonable(x) for x in v]
+    if hasattr(v, "tolist"):
+        return _jsonable(v.tolist())
+    return v
+
+
+@dataclass(frozen=True)
+class LoadedSimulation:
+    """A simulation file read back (M recorded samples).
+
+    t (M,) s; tip, desired (M, 3) mm; error (M,) mm; motor_position (M, 3n) int64 qc;
+    motor_velocity (M, 3n) rpm; motor_acceleration (M, 3n) deg/s²; joint_angle (M, 2n) rad or
+    None when the file has no ``/sim/joints``; summary: the report's figures (decoded JSON);
+    metadata: the ``snake`` record.
+    """
+
+    path: Path
+    t: np.ndarray
+    tip: np.ndarray
+    desired: np.ndarray
+    error: np.ndarray
+    motor_position: np.ndarray
+    motor_velocity: np.ndarray
+    motor_acceleration: np.ndarray
+    joint_angle: np.ndarray | None
+    summary: dict[str, Any]
+    metadata: dict[str, str]
+
+
+def read_simulation(path: str | Path) -> LoadedSimulation:
+    """Read a simulation file. Raises :class:`TrialFormatError` if it breaks the contract."""
+    f = open_mcap(path, kind="simulation", topics=list(SIM_TOPICS))
+    if "snake.summary" not in f.metadata:
+        raise TrialFormatError(f"{f.path}: metadata record snake.summary is missing")
+    try:
+        summary = {k: json.loads(v) for k, v in f.metadata["snake.summary"].items()}
+    except json.JSONDecodeError as exc:
+        raise TrialFormatError(f"{f.path}: snake.summary holds a value that is not JSON: {exc}") from None
+    tip = sorted(f.topic("/sim/tip"), key=lambda m: m["t"])
+    motors = sorted(f.topic("/sim/motors"), key=lambda m: m["t"])
+    if len(tip) != len(motors) or not tip:
+        raise TrialFormatError(f"{f.path}: /sim/tip and /sim/motors must have the same samples "
+                               f"(got {len(tip)} and {len(motors)})")
+    try:
+        t = np.array([m["t"] for m in tip], dtype=float)
+        if not np.array_equal(t, np.array([m["t"] for m in motors], dtype=float)):
+            raise TrialFormatError(f"{f.path}: /sim/motors is not on the /sim/tip time grid")
+        joints = f.messages.get("/sim/joints")
+        jang = np.array([m["angle"] for m in sorted(joints, key=lambda m: m["t"])], dtype=float) if joints else None
+        return LoadedSimulation(
+            path=f.path, t=t,
+            tip=np.array([m["position"] for m in tip], dtype=float),
+            desired=np.array([m["desired"] for m in tip], dtype=float),
+            error=np.array([m["error_mm"] for m in tip], dtype=float),
+            motor_position=np.array([m["position"] for m in motors], dtype=np.int64),
+            motor_velocity=np.array([m["velocity"] for m in motors], dtype=float),
+            motor_acceleration=np.array([m["acceleration"] for m in motors], dtype=float),
+            joint_angle=jang, summary=summary, metadata=dict(f.snake),
+        )
+    except (KeyError, ValueError, TypeError) as exc:
+        raise TrialFormatError(f"{f.path}: a /sim message lacks a field or has the wrong shape: {exc}") from None
