@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Callable
 
 import numpy as np
 from numpy.lib.stride_tricks import as_strided
@@ -70,6 +71,8 @@ class DLSSolver:
         self._scale = np.array([settings.orientation_scale] * 3 + [1.0] * 3)
         self._lam = settings.damping * np.eye(6)
         self._prev_grad = np.zeros(n2)
+        #: the joint weights W (2n,) of the last :meth:`solve` (for the velocity-level inverse)
+        self.last_weights = self.base_w.copy()
         # -- buffers of the hot loop -----------------------------------------------------------
         #: D = λ S⁻²: the damping of the unscaled 6×6 system
         self._damp = settings.damping / self._scale**2
@@ -92,6 +95,8 @@ class DLSSolver:
         self._A = np.empty((6, 6))
         self._A_diag = as_strided(self._A.reshape(-1), shape=(6,), strides=(7 * 8,))
         self._dtheta = np.empty(n2)
+        #: |θ| (2n,): the joint-limit test after each step
+        self._abs_theta = np.empty(n2)
 
     # -- one step -----------------------------------------------------------------------------
     def step(self, theta: np.ndarray, e: np.ndarray, J: np.ndarray, w: np.ndarray, damping: float = 1.0) -> np.ndarray:
@@ -103,32 +108,47 @@ class DLSSolver:
 
     def weights(self, theta: np.ndarray) -> np.ndarray:
         """Chan–Dubey weights: joints moving toward their limits get smaller weights."""
-        g = np.abs(joint_limit_gradient(theta, self.limit))
+        # |∂H/∂θ| = 2L²|θ| / (L² − θ²)² for limits ±L: joint_limit_gradient's value in 8 ufunc calls
+        # instead of ~15 (this runs once per IK solve)
+        L2 = self.limit * self.limit
+        d = np.multiply(theta, theta)
+        np.subtract(L2, d, out=d)
+        np.multiply(d, d, out=d)
+        np.maximum(d, 2.5e-301, out=d)  # = max(4d², 1e-300) / 4, as in joint_limit_gradient
+        g = np.abs(theta)
+        np.multiply(g, 2.0 * L2, out=g)
+        np.divide(g, d, out=g)
         toward = g >= self._prev_grad
         self._prev_grad = g
-        return np.where(toward, self.base_w / (1.0 + g), self.base_w)
+        # base_w / (1 + g) where moving toward a limit, base_w elsewhere
+        np.multiply(g, toward, out=d)
+        np.add(d, 1.0, out=d)
+        return np.divide(self.base_w, d, out=d)
 
     def reset(self, theta: np.ndarray) -> None:
         self._prev_grad = np.abs(joint_limit_gradient(theta, self.limit))
 
     # -- a whole solve ----------------------------------------------------------------------
     def solve(self, theta0: np.ndarray, p_target: np.ndarray, R_target: np.ndarray,
-              *, what: str = "") -> tuple[np.ndarray, IKStats]:
-        """Joints reaching (p_target mm, R_target) from ``theta0``. Raises :class:`Unreachable`."""
+              *, what: str | Callable[[], str] = "") -> tuple[np.ndarray, IKStats]:
+        """Joints reaching (p_target mm, R_target) from ``theta0``. Raises :class:`Unreachable`.
+
+        ``what`` names the target in the error message; a callable is only called on failure
+        (so callers in a loop need not format a description per sample).
+        """
         s = self.settings
         theta = np.array(theta0, dtype=float)
         w = self.weights(theta)
+        self.last_weights = w
         frozen = None
         lim = self.limit
-        lim2 = lim * lim
         tp2 = s.position_tolerance ** 2
         tr2 = s.orientation_tolerance ** 2
         # per-solve constants and locals of the hot loop (attribute look-ups cost ~30 ns each)
         chain = self.chain
-        update, J, tip, axes = chain.update, chain.J, chain.tip, chain.tip_axes
+        update, update_jac, J, tip, axes = chain.update_fk, chain.update_jac, chain.J, chain.tip, chain.tip_axes
         rt5 = self._rt5
-        np.multiply(np.asarray(R_target, dtype=float)[_CYC], 0.5, out=rt5)
-        rt5[:] = rt5[:, _XZY]
+        np.multiply(np.asarray(R_target, dtype=float).take(_RT5_IDX), 0.5, out=rt5)
         p_t = np.asarray(p_target, dtype=float)
         e, e_rot, e_pos = self._e, self._e_rot, self._e_pos
         E5, E_lo, E_hi = self._E5, self._E_lo, self._E_hi
@@ -143,7 +163,8 @@ class DLSSolver:
         # style; a step that raises the scaled error ‖e‖² is undone and damped more.
         factor, prev_cost = 1.0, math.inf
         At = A.T  # A is symmetric: its transpose is the Fortran-ordered view LAPACK takes as is
-        dot, subtract, multiply, add = np.dot, np.subtract, np.multiply, np.add
+        dot, subtract, multiply, add, absolute = np.dot, np.subtract, np.multiply, np.add, np.absolute
+        abs_th = self._abs_theta
         ep2 = er2 = np.inf
         for it in range(s.max_iterations + 1):
             update(theta)
@@ -173,18 +194,20 @@ class DLSSolver:
                     multiply(self._damp, factor, out=damp)
                 prev_cost = cost
                 theta_prev[:] = theta
+            update_jac()  # J's ṗ rows: only needed (and only computed) when a step is taken
             multiply(J, w, out=JW)
             dot(JW, J.T, out=A)
             add(A_diag, damp, out=A_diag)
             _dposv(At, e, 0, 1, 1)  # e ← (J W Jᵀ + D)⁻¹ e
             dot(e, JW, out=dth)
             add(theta, dth, out=theta)
-            if theta.dot(theta) > lim2:  # ‖θ‖∞ ≤ ‖θ‖₂: only then look at single joints
-                over = np.abs(theta) > lim
-                if over.any():
-                    np.clip(theta, -lim, lim, out=theta)
-                    frozen = over if frozen is None else (frozen | over)
-                    w = np.where(frozen, 1e-9 * self.base_w, w)
+            absolute(theta, out=abs_th)
+            if abs_th.max() > lim:  # some joint passed its limit: clamp and freeze it
+                over = abs_th > lim
+                np.clip(theta, -lim, lim, out=theta)
+                frozen = over if frozen is None else (frozen | over)
+                w = np.where(frozen, 1e-9 * self.base_w, w)
+                self.last_weights = w
         er2 = float(e_rot.dot(e_rot))
         ep = math.sqrt(ep2)
         er = math.sqrt(er2)
@@ -192,6 +215,8 @@ class DLSSolver:
         # only linear; accept a residual up to accept_tolerance (≪ 1 µm), else say why not.
         if ep <= s.accept_tolerance and er <= max(s.orientation_tolerance, s.accept_tolerance / s.orientation_scale):
             return theta, IKStats(s.max_iterations, ep, er)
+        if callable(what):
+            what = what()
         R, p, J = self.chain.fk_jac(theta)
         sv = np.linalg.svd(J * self._scale[:, None], compute_uv=False)
         if frozen is not None and frozen.any():
@@ -207,13 +232,22 @@ class DLSSolver:
         raise Unreachable(f"{what}: {reason}: {detail}; tip error {ep:.3g} mm, orientation error "
                           f"{np.degrees(er):.3g} deg", reason=reason)
 
-    def joint_velocities(self, thetas: np.ndarray, omega: np.ndarray, v: np.ndarray) -> np.ndarray:
-        """:meth:`joint_velocity` for N samples at once: thetas (N, 2n), omega, v (N, 3) → (N, 2n)."""
+    def joint_velocities(self, thetas: np.ndarray, omega: np.ndarray, v: np.ndarray,
+                         weights: np.ndarray | None = None) -> np.ndarray:
+        """:meth:`joint_velocity` for N samples at once: thetas (N, 2n), omega, v (N, 3) → (N, 2n).
+
+        ``weights`` (N, 2n): the W each sample's position solve used (:attr:`last_weights`).
+        Pass them: the velocity then resolves the redundancy exactly as the position steps did,
+        so the PVT velocities are the derivative of the planned joint path (with a different W
+        they disagree by up to ~40 % of the peak joint rate on the square, and the drive's cubic
+        interpolation wiggles inside every segment). Without them, Chan–Dubey weights as if
+        every joint moved toward its limit.
+        """
         thetas = np.asarray(thetas, dtype=float)
         sc = self._scale
         J = velocity_jacobian(thetas, self.chain.geometry) * sc[:, None]  # (N, 6, 2n), scaled
         xd = np.concatenate([omega, v], axis=-1) * sc
-        w = self.base_w / (1.0 + np.abs(joint_limit_gradient(thetas, self.limit)))
+        w = (self.base_w / (1.0 + np.abs(joint_limit_gradient(thetas, self.limit)))) if weights is None else weights
         JW = J * w[:, None, :]
         A = JW @ np.swapaxes(J, -1, -2)
         A += self._lam
@@ -231,3 +265,5 @@ class DLSSolver:
 #: R_target rows → cyclic order (y, z, x, y, z); chain axis order (x, z, y) → R columns
 _CYC = np.array([1, 2, 0, 1, 2])
 _XZY = np.array([0, 2, 1])
+#: flat (C-order) indices of R_target giving rt5[a, b] = R_target[_CYC[a], _XZY[b]] in one take
+_RT5_IDX = 3 * _CYC[:, None] + _XZY[None, :]

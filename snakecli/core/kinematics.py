@@ -290,26 +290,63 @@ class Chain:
         self._axes_xyz = Y[4 * n:4 * n + 3, 2:5]  # rows (x, z, y), components (x, y, z)
         assert np.shares_memory(self._negG, self._ab) and np.shares_memory(self._pdot, Y)
         assert np.shares_memory(self._r_win, lev)
+        #: flat (Fortran) view of Y and the indices of the tip rotation in it: R[i, j] is
+        #: component i (column 2 + i) of tip axis j (row 4n + {0, 2, 1}[j])
+        self._yflat = yflat
+        self._rot_idx = np.array([[4 * n + _XZY_TO_XYZ[j] + (2 + i) * nr for j in range(3)] for i in range(3)])
+        assert np.shares_memory(self._yflat, Y)
+        self._bind()
+
+    def _bind(self) -> None:
+        """Pre-bind the hot loop's operands: one tuple per phase, unpacked in a single step.
+
+        (Attribute look-ups cost ~30 ns each and ``out=`` keywords ~20 ns; with ~30 of them per
+        call that is ~1 µs of the ~10, so the operands travel as positional tuples.)
+        """
+        self._fk_ops = (self._trig, self._phase, self._amp, self._g_prod, self._t_prod_b, self._t_prod_a,
+                        self._g_row0, self._t_row0, self._g_col2, self._t_col2, self._y5, self._y0, self._ab)
+        self._jac_ops = (self._lever, self._tip5, self._centres, self._cross, self._w_win, self._r_win,
+                         self._cross0, self._cross1, self._pdot)
+
+    def update_fk(self, theta: np.ndarray) -> None:
+        """Forward kinematics only: fills ``tip``, ``tip_axes`` (and the joint axes of ``J``).
+
+        The ṗ rows of ``J`` are stale until :meth:`update_jac` is called (the IK skips that on
+        its last evaluation, when the error is already within tolerance).
+        """
+        trig, phase, amp, g_prod, tb, ta, g_row0, t_row0, g_col2, t_col2, y5, y0, ab = self._fk_ops
+        _add(theta[:, None], phase, trig)
+        _sin(trig, trig)
+        _multiply(trig, amp, trig)
+        _multiply(tb, ta, g_prod)
+        _copyto(g_row0, t_row0)
+        _copyto(g_col2, t_col2)
+        _copyto(y5, y0)
+        _dtbtrs(ab, y5, b"L", b"N", b"U", 1)
+
+    def update_jac(self) -> None:
+        """The ṗ rows of ``J`` (ω × (tip − cᵢ)) from the state left by :meth:`update_fk`."""
+        lever, tip5, centres, cross, w_win, r_win, cross0, cross1, pdot = self._jac_ops
+        _subtract(tip5, centres, lever)
+        _multiply(w_win, r_win, cross)
+        _subtract(cross0, cross1, pdot)
 
     def update(self, theta: np.ndarray) -> None:
         """Compute everything for θ (2n,) into the buffers ``J``, ``tip``, ``tip_axes``."""
-        trig = self._trig
-        np.add(theta[:, None], self._phase, out=trig)
-        np.sin(trig, out=trig)
-        np.multiply(trig, self._amp, out=trig)
-        np.multiply(self._t_prod_b, self._t_prod_a, out=self._g_prod)
-        np.copyto(self._g_row0, self._t_row0)
-        np.copyto(self._g_col2, self._t_col2)
-        np.copyto(self._y5, self._y0)
-        _dtbtrs(self._ab, self._y5, b"L", b"N", b"U", 1)
-        np.subtract(self._tip5, self._centres, out=self._lever)
-        np.multiply(self._w_win, self._r_win, out=self._cross)
-        np.subtract(self._cross0, self._cross1, out=self._pdot)
+        self.update_fk(theta)
+        self.update_jac()
+
+    def rotation(self) -> np.ndarray:
+        """The tip rotation (3, 3) of the last update, as a fresh array (one ``take``)."""
+        return self._yflat.take(self._rot_idx)
 
     def fk_jac(self, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Tip rotation (3, 3) (a copy), tip position (3,) mm and J_h (6, 2n) (views) at θ."""
-        self.update(np.asarray(theta, dtype=float))
-        return self._axes_xyz[_XZY_TO_XYZ].T.copy(), self.tip, self.J
+        self.update_fk(np.asarray(theta, dtype=float))
+        self.update_jac()
+        return self._yflat.take(self._rot_idx), self.tip, self.J
 
 
+# bound once: a module global is one dict look-up, ``np.add`` two
+_add, _subtract, _multiply, _sin, _copyto = np.add, np.subtract, np.multiply, np.sin, np.copyto
 _XZY_TO_XYZ = np.array([0, 2, 1])

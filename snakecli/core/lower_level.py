@@ -35,8 +35,7 @@ def build_plan(
 ) -> Plan:
     """Assemble a plan from task and joint samples (all arrays on one time grid of N samples)."""
     cm = CableModel.of(robot.geometry, robot.cables)
-    L = cm.lengths(theta)
-    Ldot = np.einsum("nij,nj->ni", cm.jacobian(theta), theta_dot)
+    L, Ldot = cm.lengths_and_rates(theta, theta_dot)
     act = robot.actuation
     qc = motor_counts(L, cm.straight_lengths, act)
     rpm = motor_rpm(Ldot, act)

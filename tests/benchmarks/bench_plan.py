@@ -135,6 +135,32 @@ def main() -> None:
     t_lo, t_hi = solve_time(lo_it), solve_time(hi_it)
     dls_marginal = (t_hi - t_lo) / (hi_it - lo_it)
 
+    def fk_per_iteration() -> float:
+        """Chain evaluations per iteration in the slope above (untimed, counted): with tolerance 0
+        the error soon sits at rounding level and about every other step is rejected and undone
+        (one extra forward kinematics), so the slope is not one plain iteration."""
+        counts = []
+        for iters in (lo_it, hi_it):
+            solver = DLSSolver(g, replace(robot.ik, position_tolerance=0.0, orientation_tolerance=0.0,
+                                          max_iterations=iters))
+            fk, n = solver.chain.update_fk, [0]
+
+            def counted(th, fk=fk, n=n):
+                n[0] += 1
+                fk(th)
+
+            solver.chain.update_fk = counted
+            for tgt in targets:
+                solver.reset(tgt[0])
+                try:
+                    solver.solve(tgt[0], tgt[1], tgt[2])
+                except Unreachable:
+                    pass
+            counts.append(n[0] / len(targets))
+        return (counts[1] - counts[0]) / (hi_it - lo_it)
+
+    fk_per_it = fk_per_iteration()
+
     # the real thing: converge from a nearby start with the profile's tolerances
     solver = DLSSolver(g, robot.ik)
     n_it = [0]
@@ -149,7 +175,8 @@ def main() -> None:
     conv_med, _ = _per_call_us(converge, targets, rep)
     mean_it = n_it[0] / (rep * len(targets))
     print("\n== DLS iteration (fk_jac + error + weighted step + update)")
-    print(f"  marginal, slope {lo_it}→{hi_it} iterations        {dls_marginal:8.2f} µs   target ≤ 15")
+    print(f"  marginal, slope {lo_it}→{hi_it} iterations        {dls_marginal:8.2f} µs   target ≤ 15  "
+          f"({fk_per_it:.2f} forward kinematics per iteration: rejected steps are re-evaluated)")
     print(f"  converging solve, 0.01 rad away           {conv_med:8.2f} µs per solve, {mean_it:.2f} iterations, "
           f"{conv_med / max(mean_it, 1e-9):.2f} µs per iteration incl. per-solve overhead")
 

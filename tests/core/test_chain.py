@@ -89,3 +89,19 @@ def test_batched_joint_velocities_equal_per_sample():
     batch = solver.joint_velocities(th, om, v)
     for k in range(5):
         np.testing.assert_allclose(batch[k], solver.joint_velocity(th[k], om[k], v[k]), rtol=1e-9, atol=1e-12)
+
+
+def test_split_update_matches_fk_jac():
+    """update_fk + update_jac (the IK's split evaluation) give fk_jac's numbers; rotation() is a copy."""
+    chain = Chain(GEOM)
+    rng = np.random.default_rng(7)
+    a, b = rng.uniform(-LIM, LIM, (2, GEOM.dof))
+    chain.fk_jac(a)
+    chain.update_fk(b)
+    np.testing.assert_allclose(chain.tip, forward_kinematics(b, GEOM)[:3, 3], atol=1e-9)
+    R = chain.rotation()
+    np.testing.assert_allclose(R, forward_kinematics(b, GEOM)[:3, :3], atol=1e-12)
+    chain.update_jac()
+    np.testing.assert_allclose(chain.J, velocity_jacobian(b, GEOM), atol=1e-9)
+    chain.update(a)
+    assert not np.allclose(R, chain.rotation())  # R did not alias the buffers

@@ -107,3 +107,19 @@ def test_task_sampling_matches_double_s(robot, small_path):
     prof = task.profiles[1]
     t_local = task.t[sel] - task.t[sel][0] + robot.limits.control_period
     np.testing.assert_allclose(s, prof.evaluate(t_local)[0], atol=1e-12)
+
+
+def test_square_joint_velocities_are_the_derivative_of_the_joint_path(robot):
+    """On the paper's square (sides near the joint-limit weighting), the velocity-level inverse
+    must use the W of each position solve: with a different W the PVT velocities disagreed with
+    the joint path by ~40 % of the peak rate and the drives' cubic interpolation wiggled."""
+    from snakecli.io.paths import read_path
+    from tests.conftest import ROOT
+
+    path, _ = read_path(ROOT / "paths" / "square.csv")
+    plan = plan_two_level(robot, path)
+    T = robot.limits.control_period
+    fd = (plan.joint_angle[2:] - plan.joint_angle[:-2]) / (2 * T)
+    on_square = plan.segment[1:-1] > 0  # leave out the lead-in from the singular straight pose
+    diff = np.abs(fd - plan.joint_velocity[1:-1])[on_square].max()
+    assert diff < 0.05 * np.abs(plan.joint_velocity[1:-1][on_square]).max()
