@@ -54,3 +54,5 @@ ik:
   accept_tolerance_mm: 1.0e-4    # after max_iterations accept up to this (near singular poses), else Unreachable
   orientation_tolerance_rad: 1.0e-8
   max_iterations: 50             # per sample
+  velocity_damping: 1.0e-6       # lambda of the velocity-level inverse: small, so the PVT velocities are
+                                 # the derivative of the joint path even leaving the straight pose

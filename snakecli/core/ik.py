@@ -70,6 +70,9 @@ class DLSSolver:
         self.base_w = np.asarray(settings.weights if settings.weights else np.ones(n2), dtype=float)
         self._scale = np.array([settings.orientation_scale] * 3 + [1.0] * 3)
         self._lam = settings.damping * np.eye(6)
+        #: damping of the velocity-level inverse: small, so that θ̇ is the derivative of the joint
+        #: path the position solves produce even where σ² ~ λ (leaving the straight pose)
+        self._lam_v = settings.velocity_damping * np.eye(6)
         self._prev_grad = np.zeros(n2)
         #: the joint weights W (2n,) of the last :meth:`solve` (for the velocity-level inverse)
         self.last_weights = self.base_w.copy()
@@ -250,16 +253,17 @@ class DLSSolver:
         w = (self.base_w / (1.0 + np.abs(joint_limit_gradient(thetas, self.limit)))) if weights is None else weights
         JW = J * w[:, None, :]
         A = JW @ np.swapaxes(J, -1, -2)
-        A += self._lam
+        A += self._lam_v
         y = np.linalg.solve(A, xd[..., None])
         return (np.swapaxes(JW, -1, -2) @ y)[..., 0]
 
-    def joint_velocity(self, theta: np.ndarray, omega: np.ndarray, v: np.ndarray) -> np.ndarray:
-        """Velocity-level inverse: θ̇ = W Jᵀ (J W Jᵀ + λI)⁻¹ (ℓω; v), rad/s for ω rad/s, v mm/s."""
-        _R, _p, J = self.chain.fk_jac(theta)
-        xd = np.concatenate([omega, v]) * self._scale
-        w = self.base_w / (1.0 + np.abs(joint_limit_gradient(theta, self.limit)))
-        return self.step(theta, xd, J * self._scale[:, None], w)
+    def joint_velocity(self, theta: np.ndarray, omega: np.ndarray, v: np.ndarray,
+                       weights: np.ndarray | None = None) -> np.ndarray:
+        """Velocity-level inverse at one configuration: θ̇ = W Jᵀ (J W Jᵀ + λ_v I)⁻¹ (ℓω; v), rad/s
+        for ω rad/s, v mm/s (see :meth:`joint_velocities`)."""
+        w = None if weights is None else np.asarray(weights, dtype=float)[None]
+        return self.joint_velocities(np.asarray(theta, dtype=float)[None], np.asarray(omega, dtype=float)[None],
+                                     np.asarray(v, dtype=float)[None], w)[0]
 
 
 #: R_target rows → cyclic order (y, z, x, y, z); chain axis order (x, z, y) → R columns

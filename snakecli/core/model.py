@@ -100,6 +100,7 @@ class IKSettings:
     accept_tolerance: float = 1e-4  # mm: after max_iterations, accept a residual up to this (else Unreachable)
     orientation_tolerance: float = 1e-8  # rad
     max_iterations: int = 50
+    velocity_damping: float = 1e-6  # λ of the velocity-level inverse (mm², scaled task)
 
 
 @dataclass(frozen=True)

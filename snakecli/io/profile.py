@@ -200,7 +200,8 @@ def parse_profile(text: str, source: str = "<profile>") -> Profile:
     start = c.vector(s, "joint_angles_deg", "start", 2 * n, 0.0, lo=-lim_deg, hi=lim_deg)
 
     k = c.section(top.get("ik", {}), "ik", {"damping", "weights", "orientation_scale_mm", "position_tolerance_mm",
-                                            "orientation_tolerance_rad", "max_iterations", "accept_tolerance_mm"}, set())
+                                            "orientation_tolerance_rad", "max_iterations", "accept_tolerance_mm",
+                                            "velocity_damping"}, set())
     ik = IKSettings(
         damping=c.number(k, "damping", "ik", lo=0, default=1.0),
         weights=c.vector(k, "weights", "ik", 2 * n, 1.0, lo=0, lo_open=True),
@@ -209,6 +210,7 @@ def parse_profile(text: str, source: str = "<profile>") -> Profile:
         orientation_tolerance=c.number(k, "orientation_tolerance_rad", "ik", lo=0, lo_open=True, default=1e-8),
         max_iterations=c.number(k, "max_iterations", "ik", lo=1, hi=10000, integer=True, default=50),
         accept_tolerance=c.number(k, "accept_tolerance_mm", "ik", lo=0, lo_open=True, default=1e-4),
+        velocity_damping=c.number(k, "velocity_damping", "ik", lo=0, default=1e-6),
     )
     if ik.accept_tolerance < ik.position_tolerance:
         c.fail("ik.accept_tolerance_mm", f"must be >= ik.position_tolerance_mm ({ik.position_tolerance:g})")
