@@ -168,14 +168,17 @@ class DLSSolver:
         At = A.T  # A is symmetric: its transpose is the Fortran-ordered view LAPACK takes as is
         dot, subtract, multiply, add, absolute = np.dot, np.subtract, np.multiply, np.add, np.absolute
         abs_th = self._abs_theta
-        ep2 = er2 = np.inf
-        for it in range(s.max_iterations + 1):
+        def residual() -> tuple[float, float]:
+            """Forward kinematics at θ; e ← (rotation error; position error); squared norms."""
             update(theta)
             subtract(p_t, tip, out=e_pos)
-            ep2 = e_pos.dot(e_pos)
             dot(rt5, axes, out=E5)
             subtract(E_lo, E_hi, out=e_rot)
-            er2 = e_rot.dot(e_rot)
+            return e_pos.dot(e_pos), e_rot.dot(e_rot)
+
+        ep2 = er2 = np.inf
+        for it in range(s.max_iterations + 1):
+            ep2, er2 = residual()
             if ep2 <= tp2 and er2 <= tr2:
                 return theta, IKStats(it, math.sqrt(ep2), math.sqrt(er2))
             if it == s.max_iterations:
@@ -185,12 +188,7 @@ class DLSSolver:
                 theta[:] = theta_prev
                 factor = min(factor * 10.0, 1e6)
                 multiply(self._damp, factor, out=damp)
-                update(theta)
-                subtract(p_t, tip, out=e_pos)
-                ep2 = e_pos.dot(e_pos)
-                dot(rt5, axes, out=E5)
-                subtract(E_lo, E_hi, out=e_rot)
-                er2 = e_rot.dot(e_rot)
+                ep2, er2 = residual()
             else:
                 if cost > 0.25 * prev_cost and factor > 1e-15:  # slow progress: damp less
                     factor *= 1e-3
