@@ -33,6 +33,7 @@ from snakecli.errors import TrialFormatError
 FORMAT = "snake/1"
 PROFILE = "snake"
 KINDS = ("plan", "simulation", "stream", "measurement")
+MCAP_MAGIC = b"\x89MCAP0\r\n"
 
 
 def sha256_of(path: str | os.PathLike) -> str:
@@ -223,6 +224,11 @@ def open_mcap(path: str | os.PathLike, *, kind: str | tuple[str, ...] | None = N
         raise TrialFormatError(f"{p}: no such file")
     try:
         with open(p, "rb") as fh:
+            magic = fh.read(len(MCAP_MAGIC))
+            if magic != MCAP_MAGIC:
+                what = "it is empty" if not magic else "it does not start with the MCAP magic bytes"
+                raise TrialFormatError(f"{p}: not an MCAP file ({what}); expected a file written by snake")
+            fh.seek(0)
             reader = make_reader(fh)
             header = reader.get_header()
             if header.profile != PROFILE:

@@ -101,7 +101,7 @@ def test_failed_write_leaves_nothing(tmp_path, profile, written):
 def test_reader_rejects_foreign_and_truncated_files(tmp_path, written):
     _, out = written
     (tmp_path / "a.mcap").write_bytes(b"not an mcap")
-    with pytest.raises(TrialFormatError, match="a.mcap: cannot read as MCAP"):
+    with pytest.raises(TrialFormatError, match="a.mcap: not an MCAP file"):
         read_plan(tmp_path / "a.mcap")
     data = out.read_bytes()
     (tmp_path / "t.mcap").write_bytes(data[: len(data) // 2])
