@@ -101,6 +101,16 @@ def main(argv: list[str] | None = None) -> int:
         if argv is not None:
             return code
         sys.exit(code)
+    except OSError as exc:  # a file the user named cannot be read or written
+        if _state["debug"] or "--debug" in (argv if argv is not None else sys.argv):
+            import traceback
+
+            traceback.print_exc()
+        where = exc.filename if exc.filename is not None else "file"
+        sys.stderr.write(f"snake: input: {where}: {exc.strerror or exc}\n")
+        if argv is not None:
+            return 3
+        sys.exit(3)
     except KeyboardInterrupt:
         sys.stderr.write("snake: interrupted\n")
         if argv is not None:

@@ -36,6 +36,24 @@ def expand(paths: list[str]) -> list[Path]:
     return out
 
 
+def labels_for(paths: list[Path]) -> dict[Path, str]:
+    """A short, distinct label per file (used in tables, CSV rows and figure names): the stem,
+    or ``parent_stem`` when two files share a stem (``day1/rec.mcap``, ``day2/rec.mcap``), with
+    ``-2``, ``-3`` … appended if that is still not enough."""
+    uniq = list(dict.fromkeys(paths))
+    stems = [p.stem for p in uniq]
+    out: dict[Path, str] = {}
+    taken: set[str] = set()
+    for p, stem in zip(uniq, stems):
+        label = stem if stems.count(stem) == 1 else f"{p.parent.name or '.'}_{stem}"
+        base, k = label, 2
+        while label in taken:
+            label, k = f"{base}-{k}", k + 1
+        taken.add(label)
+        out[p] = label
+    return out
+
+
 def pair(items: list[Path], refs: list[Path], what: str) -> list[Path]:
     """One reference per item: as many as items (in order), or one for all."""
     if len(refs) == 1:
@@ -64,6 +82,8 @@ class RepeatRow:
     measurement: Any
     ref_measurement: Any
     result: Any
+    recording_label: str = ""
+    reference_label: str = ""
 
 
 def evaluate_accuracy_files(recordings: list[Path], trials: list[Path], *, register: bool = True,
@@ -72,6 +92,7 @@ def evaluate_accuracy_files(recordings: list[Path], trials: list[Path], *, regis
     from snakecli.io.measurement import load_reference, read_measurement
 
     refs: dict[Path, Any] = {}
+    labels = labels_for(recordings)
     rows = []
     for rec, tr in zip(recordings, trials):
         m = read_measurement(rec)
@@ -83,7 +104,7 @@ def evaluate_accuracy_files(recordings: list[Path], trials: list[Path], *, regis
                                     time_offset_s=time_offset, align=align, dropped=m.dropped)
         except EvaluationError as exc:
             raise EvaluationError(f"{rec} against {tr}: {exc}") from None
-        rows.append(AccuracyRow(rec.stem, rec, tr, m, res, refs[tr]))
+        rows.append(AccuracyRow(labels[rec], rec, tr, m, res, refs[tr]))
     return rows
 
 
@@ -101,6 +122,7 @@ def evaluate_repeatability_files(recordings: list[Path], references: list[Path],
             cache[p] = read_measurement(p)
         return cache[p]
 
+    labels = labels_for(list(references) + list(recordings))
     rows = []
     for rec, ref in zip(recordings, references):
         m, r = load(rec), load(ref)
@@ -111,7 +133,8 @@ def evaluate_repeatability_files(recordings: list[Path], references: list[Path],
                                  shift_s=0.0 if aligned and not realign else None)
         except EvaluationError as exc:
             raise EvaluationError(f"{rec} against reference {ref}: {exc}") from None
-        rows.append(RepeatRow(f"{ref.stem}&{rec.stem}", rec, ref, m, r, res))
+        rows.append(RepeatRow(f"{labels[ref]}&{labels[rec]}", rec, ref, m, r, res,
+                              recording_label=labels[rec], reference_label=labels[ref]))
     return rows
 
 
@@ -186,7 +209,7 @@ def repeatability_csv(rows: list[RepeatRow]) -> str:
         res = r.result
         for k in range(res.error.size):
             v = res.vector[k]
-            out.append(f"{r.recording.stem},{r.reference.stem},{int(res.index[k])},{res.t[k]:.6f},"
+            out.append(f"{r.recording_label},{r.reference_label},{int(res.index[k])},{res.t[k]:.6f},"
                        f"{res.error[k]:.6f},{v[0]:.6f},{v[1]:.6f},{v[2]:.6f}")
     return "\n".join(out) + "\n"
 

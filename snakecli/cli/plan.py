@@ -33,7 +33,7 @@ def register(app: typer.Typer) -> None:
         no_tf: Annotated[bool, typer.Option("--no-tf", help="Leave out the /tf topic for Foxglove (smaller file).")] = False,
     ) -> None:
         """Plan PATH with the two-level method (or the iterative baseline) and write a trial MCAP."""
-        from snakecli.cli.common import default_output, print_json
+        from snakecli.cli.common import check_output, default_output, print_json
         from snakecli.errors import InputError
         from snakecli.io.paths import read_path
         from snakecli.io.profile import load_profile, with_limits
@@ -45,6 +45,7 @@ def register(app: typer.Typer) -> None:
         if tolerance is not None and method is not Method.iterative:
             raise InputError("--tolerance applies to --method iterative only")
         out = output or default_output(path, ".plan.mcap" if method is Method.two_level else ".iterative.mcap")
+        check_output(out)  # before planning: do not make a user wait to learn the folder is wrong
         plan = _run(method, prof.robot, spec, tolerance, quiet=json_out)
         from snakecli.core.plan import summarize
 
@@ -72,7 +73,7 @@ def _run(method: "Method", robot, spec, tolerance, *, quiet: bool):
 
         return plan_iterative(robot, spec, tolerance=0.6 if tolerance is None else tolerance, progress=progress_cb)
 
-    if quiet:
+    if quiet or not err_console.is_terminal:  # a bar only where a person watches
         return plan_with(None)
     with Progress(TextColumn("planning"), BarColumn(), TextColumn("{task.completed}/{task.total} samples"),
                   TimeRemainingColumn(), console=err_console, transient=True) as bar:

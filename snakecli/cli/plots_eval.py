@@ -22,14 +22,17 @@ def _plt():
 
 
 def _save(fig, path: Path) -> Path:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".png", dir=path.parent)
-    os.close(fd)
-    try:
-        fig.savefig(tmp, dpi=120)
-        os.replace(tmp, path)
-    finally:
-        Path(tmp).unlink(missing_ok=True)
+    from snakecli.io.tracker import output_file
+
+    with output_file(path, "--plot"):
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".png", dir=path.parent)
+        os.close(fd)
+        try:
+            fig.savefig(tmp, dpi=120)
+            os.replace(tmp, path)
+        finally:
+            Path(tmp).unlink(missing_ok=True)
     return path
 
 
@@ -89,8 +92,8 @@ def repeatability_figures(rows: list[Any], outdir: Path) -> list[Path]:
         a = (res.position - c) @ vt[:2].T
         b = (res.reference_position - c) @ vt[:2].T
         fig, (ax1, ax2) = plt.subplots(1, 2, figsize=(12, 5))
-        ax1.plot(b[:, 0], b[:, 1], "k-", lw=1.0, label=f"reference {r.reference.stem}")
-        ax1.plot(a[:, 0], a[:, 1], "-", color="tab:red", lw=1.0, label=f"trial {r.recording.stem}")
+        ax1.plot(b[:, 0], b[:, 1], "k-", lw=1.0, label=f"reference {r.reference_label}")
+        ax1.plot(a[:, 0], a[:, 1], "-", color="tab:red", lw=1.0, label=f"trial {r.recording_label}")
         ax1.set_xlabel("u (mm, in the motion's plane)")
         ax1.set_ylabel("v (mm, in the motion's plane)")
         ax1.set_aspect("equal", adjustable="datalim")

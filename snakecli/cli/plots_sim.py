@@ -36,14 +36,18 @@ def _plane_axes(sim) -> tuple[np.ndarray, np.ndarray, str, str]:
 
 def write_figures(sims: Sequence, labels: Sequence[str], outdir: Path, *, sections: tuple[int, ...] = (2, 5)) -> list[Path]:
     """Write all figures for ``sims`` (core Simulation objects) into ``outdir``; returns the paths."""
+    from snakecli.io.tracker import output_file
+
     plt = _plt()
     outdir = Path(outdir)
-    outdir.mkdir(parents=True, exist_ok=True)
+    with output_file(outdir, "--plot"):
+        outdir.mkdir(parents=True, exist_ok=True)
     paths: list[Path] = []
 
     def save(fig, name: str) -> None:
         p = outdir / name
-        fig.savefig(p, dpi=110)
+        with output_file(p, "--plot"):
+            fig.savefig(p, dpi=110)
         plt.close(fig)
         paths.append(p)
 
@@ -147,8 +151,11 @@ def write_figures(sims: Sequence, labels: Sequence[str], outdir: Path, *, sectio
                 for c in range(per):
                     name_c = (("Y (α)", "X (β)")[c] if kind == "J" else f"{kind}{c + 1}")
                     ax.plot(sim.t, data[:, per * (sec - 1) + c], lw=0.7, label=name_c)
-                peak = float(np.abs(data[:, per * (sec - 1):per * sec]).max())
-                ax.set_title(f"{lab} — section {sec} (peak {peak:.4g} {unit})", fontsize=8)
+                block = data[:, per * (sec - 1):per * sec]
+                peak = float(np.abs(block).max())
+                clipped = _fit_to_path(ax, sim, block)
+                note = "; lead-in off scale" if clipped else ""
+                ax.set_title(f"{lab}\nsection {sec}: peak {peak:.4g} {unit}{note}", fontsize=8)
                 ax.set_ylabel(f"{title.split()[-1].lower()} [{unit}]")
                 ax.grid(alpha=0.3)
                 if i == 0 and j == 0:
@@ -159,6 +166,27 @@ def write_figures(sims: Sequence, labels: Sequence[str], outdir: Path, *, sectio
         fig.tight_layout()
         save(fig, name)
     return paths
+
+
+#: The y range of a time plot ignores the lead-in when its peak is this many times the path's.
+LEAD_IN_CLIP_FACTOR = 3.0
+
+
+def _fit_to_path(ax, sim, block: np.ndarray) -> bool:
+    """Fit the y range to the path proper when the lead-in's peaks (the robot leaving the straight,
+    singular pose) would squash everything else; shade the lead-in. Returns True if it clipped."""
+    lead = np.asarray(sim.segment) == 0 if sim.lead_in else np.zeros(sim.t.shape[0], dtype=bool)
+    if not lead.any() or lead.all():
+        return False
+    t_end = float(sim.t[np.nonzero(lead)[0][-1]])
+    ax.axvspan(float(sim.t[0]), t_end, color="0.85", alpha=0.5, lw=0, label="lead-in")
+    path = block[~lead]
+    lo, hi = float(path.min()), float(path.max())
+    if float(np.abs(block).max()) <= LEAD_IN_CLIP_FACTOR * max(abs(lo), abs(hi), 1e-300):
+        return False
+    pad = 0.08 * max(hi - lo, 1e-12)
+    ax.set_ylim(lo - pad, hi + pad)
+    return True
 
 
 def _mark_vias(ax, sim) -> None:

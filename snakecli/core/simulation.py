@@ -359,6 +359,7 @@ class Simulation:
         motion turns toward the next point; via_closest (V,) mm: closest approach of the tip path;
         via_times (V,) s of the turn (see :func:`_via_errors`).
         plane_normal (3,) or None. summary: :func:`summarize_simulation`'s figures.
+        lead_in: segment 0 is the lead-in from the start pose to the first path point.
     """
 
     method: str
@@ -389,6 +390,7 @@ class Simulation:
     plane_normal: np.ndarray | None
     inverse_residual: np.ndarray
     summary: dict[str, Any] = field(default_factory=dict)
+    lead_in: bool = False
 
 
 def path_plane_normal(points: np.ndarray, *, rel_tol: float = 1e-9) -> np.ndarray | None:
@@ -495,6 +497,7 @@ def simulate(plan: Plan, robot: Robot, *, rate: float = 1e-3, quantise: bool = T
         tip=tip, tip_velocity=tip_vel, desired=cp.point, contour_error=cp.distance, in_plane_error=inp,
         out_of_plane_error=out, arc_length=cp.arc_length, segment=segment, waypoints=wp,
         via_points=wp[1:], via_errors=via_err, via_closest=via_close, via_times=via_t, plane_normal=normal, inverse_residual=jm.residual,
+        lead_in=bool(plan.lead_in),
     )
     summary = summarize_simulation(sim, plan)
     return Simulation(**{**sim.__dict__, "summary": summary})

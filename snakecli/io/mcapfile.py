@@ -28,12 +28,18 @@ from mcap.reader import make_reader
 from mcap.writer import CompressionType, Writer
 
 from snakecli import __version__
-from snakecli.errors import TrialFormatError
+from snakecli.errors import InputError, TrialFormatError
 
 FORMAT = "snake/1"
 PROFILE = "snake"
 KINDS = ("plan", "simulation", "stream", "measurement")
 MCAP_MAGIC = b"\x89MCAP0\r\n"
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
 
 
 def sha256_of(path: str | os.PathLike) -> str:
@@ -98,14 +104,22 @@ class TrialWriter:
             self._meta["source_sha256"] = sha256_of(source)
         for k, v in (metadata or {}).items():
             self._meta[k] = v if isinstance(v, str) else json.dumps(v, default=_json_default)
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        if atomic:
-            fd, tmp = tempfile.mkstemp(prefix=f".{self.path.name}.", suffix=".part", dir=self.path.parent)
-            self._fh = os.fdopen(fd, "wb")
-            self._tmp: Path | None = Path(tmp)
-        else:
-            self._fh = open(self.path, "wb")
-            self._tmp = None
+        folder = self.path.parent
+        if not folder.exists():
+            raise InputError(f"{self.path}: the folder {folder} does not exist; create it or choose another output")
+        if not folder.is_dir():
+            raise InputError(f"{self.path}: cannot write it: {folder} is not a folder")
+        try:
+            if atomic:
+                fd, tmp = tempfile.mkstemp(prefix=f".{self.path.name}.", suffix=".part", dir=folder)
+                os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; give the file the usual mode
+                self._fh = os.fdopen(fd, "wb")
+                self._tmp: Path | None = Path(tmp)
+            else:
+                self._fh = open(self.path, "wb")
+                self._tmp = None
+        except OSError as exc:
+            raise InputError(f"{self.path}: cannot write it ({exc.strerror or exc}); choose a folder you can write to") from None
         self._writer = Writer(self._fh, chunk_size=chunk_size, compression=CompressionType.ZSTD)
         self._writer.start(profile=PROFILE, library=f"snakecli {__version__}")
         self._channels: dict[str, int] = {}

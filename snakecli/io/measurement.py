@@ -24,6 +24,7 @@ import numpy as np
 
 from snakecli.errors import TrialFormatError
 from snakecli.io.mcapfile import TrialWriter, dumps, open_mcap, sha256_of
+from snakecli.io.tracker import output_file
 
 TOPIC = "/tracker/points"
 SCHEMA_NAME = "snake.tracker.Point"
@@ -95,7 +96,7 @@ def write_measurement(path: str | os.PathLike, t: np.ndarray, position_mm: np.nd
     if missing:
         raise ValueError(f"measurement metadata lacks {missing}")
     t_zero = float(min(0.0, t[keep].min())) if keep.any() else 0.0
-    with TrialWriter(path, kind="measurement", source=source) as w:
+    with output_file(path), TrialWriter(path, kind="measurement", source=source) as w:
         w.add_topic(TOPIC, SCHEMA_NAME, POINT_SCHEMA)
         st = source_time if source_time is not None else [None] * len(t)
         for k in np.nonzero(keep)[0]:

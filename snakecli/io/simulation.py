@@ -28,6 +28,7 @@ from snakecli.core.simulation import Simulation
 from snakecli.errors import TrialFormatError
 from snakecli.io.mcapfile import TrialWriter, dumps, open_mcap
 from snakecli.io.schemas import _T, _arr, _obj
+from snakecli.io.tracker import output_file
 
 SIM_TIP = _obj("snake.sim.Tip", {
     "t": _T,
@@ -94,7 +95,7 @@ def write_simulation(sim: Simulation, out: str | Path, *, source: str | Path, me
     }
     meta.update(metadata or {})
     summary = {k: json.dumps(_jsonable(v)) for k, v in sim.summary.items()}
-    with TrialWriter(out, kind="simulation", metadata=meta, source=source) as w:
+    with output_file(out), TrialWriter(out, kind="simulation", metadata=meta, source=source) as w:
         for name, (media, data) in (attachments or {}).items():
             w.attach(name, media, data)
         w.add_topic("/sim/tip", "snake.sim.Tip", SIM_TIP)

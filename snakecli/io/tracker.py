@@ -28,6 +28,7 @@ Write: :func:`write_csv` (``t_s,x_mm,y_mm,z_mm,status,source_time``) and :func:`
 
 from __future__ import annotations
 
+import contextlib
 import datetime as _dt
 import os
 import re
@@ -37,7 +38,7 @@ from pathlib import Path
 
 import numpy as np
 
-from snakecli.errors import TrackerFormatError
+from snakecli.errors import InputError, TrackerFormatError
 
 UNIT_TO_MM = {"mm": 1.0, "cm": 10.0, "m": 1000.0, "in": 25.4}
 _UNIT_WORDS = {"mm": "mm", "millimeter": "mm", "millimeters": "mm", "millimetre": "mm", "millimetres": "mm",
@@ -234,6 +235,9 @@ def _columns_from_option(spec: str, header: list[str] | None, nfields: int, src:
                                          f"{' or one of ' + ', '.join(header) if header else ''})")
             if not 0 <= idx < nfields:
                 raise TrackerFormatError(f"--columns: column {col} is out of range; {src} has {nfields} columns")
+            if roles[idx] != "skip":
+                raise TrackerFormatError(f"--columns: column {col} is given two roles ({roles[idx]} and {role}); "
+                                         "give each column one role")
             roles[idx] = role
     else:
         given = [s.strip().lower() for s in spec.split(",")]
@@ -529,17 +533,34 @@ def _guess_units(pos_mm_or_m: np.ndarray, expected_extent_mm: float | None) -> t
 
 
 # -- writers -------------------------------------------------------------------------------
+@contextlib.contextmanager
+def output_file(path: str | os.PathLike, what: str = "output"):
+    """Turn an OS error while writing ``path`` into one :class:`InputError` line naming the file.
+
+    >>> with output_file("/nonexistent-dir/x.csv", "--csv"):
+    ...     raise FileNotFoundError(2, "No such file or directory")
+    Traceback (most recent call last):
+    snakecli.errors.InputError: --csv /nonexistent-dir/x.csv: cannot write it (No such file or directory); choose a folder you can write to
+    """
+    try:
+        yield
+    except OSError as exc:
+        reason = exc.strerror or exc.__class__.__name__
+        raise InputError(f"{what} {path}: cannot write it ({reason}); choose a folder you can write to") from None
+
+
 def _atomic_write(path: str | os.PathLike, text: str) -> None:
     p = Path(path)
-    p.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".part", dir=p.parent)
-    try:
-        with os.fdopen(fd, "w", newline="\n") as fh:
-            fh.write(text)
-        os.replace(tmp, p)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    with output_file(p):
+        p.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".part", dir=p.parent)
+        try:
+            with os.fdopen(fd, "w", newline="\n") as fh:
+                fh.write(text)
+            os.replace(tmp, p)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
 
 
 def write_csv(path: str | os.PathLike, t: np.ndarray, position_mm: np.ndarray, status: list[str] | tuple[str, ...],

@@ -99,3 +99,32 @@ def test_recording_far_from_the_trial_is_a_clear_error(batch, capsys, tmp_path):
     d, plan, recs = batch
     assert main(["evaluate", str(recs[0]), "--trial", str(plan), "--time-offset", "500"]) == 3
     assert "path phase" in capsys.readouterr().err
+
+
+def test_same_file_names_in_different_folders_keep_their_own_labels_and_figures(batch, capsys, tmp_path):
+    import shutil
+
+    d, plan, recs = batch
+    for k, rec in enumerate(recs[:2], start=1):
+        (tmp_path / f"day{k}").mkdir()
+        shutil.copy(rec, tmp_path / f"day{k}" / "rec.mcap")
+    figs, out_csv = tmp_path / "fig", tmp_path / "e.csv"
+    capsys.readouterr()
+    code = main(["evaluate", str(tmp_path / "day*" / "rec.mcap"), "--trial", str(plan), "--json",
+                 "--csv", str(out_csv), "--plot", str(figs)])
+    assert code == 0
+    doc = json.loads(capsys.readouterr().out)
+    assert [t["label"] for t in doc["trials"]] == ["day1_rec", "day2_rec"]
+    assert len(list(figs.glob("*.png"))) == 4  # two per recording, none overwritten
+    assert {ln.split(",")[0] for ln in out_csv.read_text().splitlines()[1:]} == {"day1_rec", "day2_rec"}
+
+
+@pytest.mark.parametrize("opt", ["--csv", "--plot"])
+def test_an_output_that_cannot_be_written_is_one_line(batch, capsys, tmp_path, opt):
+    d, plan, recs = batch
+    blocker = tmp_path / "file"
+    blocker.write_text("not a folder")
+    code = main(["evaluate", str(recs[0]), "--trial", str(plan), opt, str(blocker / "sub" / "out.csv")])
+    err = capsys.readouterr().err
+    assert code == 3
+    assert "cannot write" in err and "Traceback" not in err and len(err.strip().splitlines()) == 1

@@ -6,6 +6,7 @@ import json
 import subprocess
 import sys
 
+import numpy as np
 import pytest
 
 from snakecli.cli.app import main
@@ -88,3 +89,40 @@ def test_bad_files(trials, tmp_path):
     if not sim.exists():
         assert main(["simulate", str(two), "--json"]) == 0
     assert main(["simulate", str(sim)]) == 3  # a simulation file is not a plan
+
+
+def test_outputs_that_cannot_be_written_are_one_line(trials, tmp_path, capsys):
+    d, two, it = trials
+    blocker = tmp_path / "file"
+    blocker.write_text("not a folder")
+    for args in (["-o", str(blocker / "x.sim.mcap")], ["--no-write", "--plot", str(blocker / "figs")]):
+        capsys.readouterr()
+        assert main(["simulate", str(two), *args]) == 3
+        err = capsys.readouterr().err
+        assert "cannot write" in err and "Traceback" not in err and len(err.strip().splitlines()) == 1
+
+
+def test_motor_plots_are_scaled_to_the_path_not_the_lead_in_spike(trials, tmp_path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from snakecli.cli.plots_sim import _fit_to_path
+    from snakecli.core.simulation import simulate
+    from snakecli.io.trial import read_plan
+
+    d, two, it = trials
+    lp = read_plan(it)
+    sim = simulate(lp.plan, lp.profile.robot, rate=5e-3)
+    assert sim.lead_in
+    block = sim.motor_acceleration_deg_s2[:, 3:6]
+    path = block[sim.segment != 0]
+    fig, ax = plt.subplots()
+    ax.plot(sim.t, block)
+    clipped = _fit_to_path(ax, sim, block)
+    lo, hi = ax.get_ylim()
+    plt.close(fig)
+    if np.abs(block).max() > 3 * np.abs(path).max():
+        assert clipped and hi - lo < 1.5 * (path.max() - path.min())
+    assert lo <= path.min() and hi >= path.max()

@@ -176,3 +176,19 @@ def test_tum_export_reads_back_in_metres(tmp_path):
     assert d.format == "tum" and d.units == "m"
     np.testing.assert_allclose(d.position, PTS[[0, 2]], atol=1e-6)
     np.testing.assert_allclose(d.time, [0.0, 0.2])
+
+
+def test_columns_option_giving_one_column_two_roles_says_so(tmp_path):
+    p = write(tmp_path, "a.csv", "a,b,c\n1,2,3\n4,5,6\n")
+    with pytest.raises(TrackerFormatError, match="column 1 is given two roles"):
+        read_tracker(p, columns="x=1,y=1,z=3")
+
+
+def test_unwritable_export_is_an_input_error(tmp_path):
+    from snakecli.errors import InputError
+    from snakecli.io.tracker import write_csv
+
+    blocker = tmp_path / "file"
+    blocker.write_text("x")
+    with pytest.raises(InputError, match="cannot write"):
+        write_csv(blocker / "out.csv", np.zeros(1), np.zeros((1, 3)), ["ok"])

@@ -109,3 +109,19 @@ def test_reader_rejects_foreign_and_truncated_files(tmp_path, written):
         read_plan(tmp_path / "t.mcap")
     with pytest.raises(TrialFormatError, match="no such file"):
         read_plan(tmp_path / "none.mcap")
+
+
+def test_output_folder_must_exist_and_file_gets_normal_mode(tmp_path, profile, written):
+    import os
+    import stat
+
+    from snakecli.errors import InputError
+
+    plan, _ = written
+    with pytest.raises(InputError, match="does not exist"):
+        write_plan(plan, profile, PATH_TEXT, "p.csv", tmp_path / "no" / "x.mcap")
+    assert not (tmp_path / "no").exists()
+    out = write_plan(plan, profile, PATH_TEXT, "p.csv", tmp_path / "x.mcap")
+    mask = os.umask(0)
+    os.umask(mask)
+    assert stat.S_IMODE(out.stat().st_mode) == 0o666 & ~mask
