@@ -1,12 +1,157 @@
-"""`snake stream` (not built yet)."""
+"""``snake stream TRIAL.mcap``: stream a planned trial to the EPOS2 drives (or the emulator).
+
+parse → :class:`snakecli.hardware.streamer.Streamer` → render (live display, summary table or
+JSON). The stream log (kind ``stream``) is written as it happens and finished whatever
+happens; domain errors propagate to ``app.main`` (one line, exit code).
+"""
 
 from __future__ import annotations
 
+from pathlib import Path
+from typing import Annotated, Any, Optional
+
 import typer
+
+BARS = " ▁▂▃▄▅▆▇█"
+
+
+def default_stream_output(trial: Path) -> Path:
+    """``square.plan.mcap`` → ``square.plan.stream.mcap`` (next to the trial)."""
+    name = trial.name[:-5] if trial.name.endswith(".mcap") else trial.name
+    return trial.with_name(f"{name}.stream.mcap")
+
+
+def depth_bar(depth: list[int], capacity: int = 64, scale: int = 32) -> str:
+    """One character per node: its FIFO fill (full block = ``scale`` records or more).
+
+    >>> depth_bar([0, 8, 32, 64])
+    ' ▂██'
+    """
+    out = []
+    for d in depth:
+        k = min(len(BARS) - 1, int(round(min(d, scale) / scale * (len(BARS) - 1))))
+        out.append(BARS[k])
+    return "".join(out)
+
+
+def _render(snap: Any) -> Any:
+    from rich.table import Table
+
+    t = Table.grid(padding=(0, 1))
+    frac = min(1.0, snap.consumed / max(1, snap.records))
+    width = 30
+    filled = int(frac * width)
+    t.add_row("progress", f"{'█' * filled}{'·' * (width - filled)} {snap.consumed}/{snap.records} records, "
+                          f"{snap.t:6.2f}/{snap.duration:.2f} s")
+    d = [int(x) for x in snap.depth]
+    t.add_row("buffers", f"{depth_bar(d)}  min {min(d)} max {max(d)} target {snap.target}")
+    fe = [abs(float(x)) for x in snap.following_error]
+    t.add_row("bus load", f"{snap.bus_load:.0%}")
+    t.add_row("following", f"max {max(fe):.0f} qc")
+    from rich.markup import escape
+
+    for w in snap.warnings:
+        t.add_row("[yellow]warning[/]", escape(w))
+    return t
+
+
+def _summary_table(s: dict[str, Any]) -> Any:
+    from rich.table import Table
+
+    t = Table(title="snake stream", show_header=False)
+    t.add_column("figure")
+    t.add_column("value")
+    bus = s.get("bus", {})
+    rows = [
+        ("result", s.get("result", "?")),
+        ("interface", f"{s.get('interface')} at {s.get('bitrate')} bit/s"),
+        ("records sent", f"{s.get('records_sent', 0)} of {s.get('records_planned', 0) * s.get('nodes', 0)}"),
+        ("underflows", str(s.get("underflows", 0))),
+        ("buffer depth", f"min {min(s['min_depth']) if s.get('min_depth') else '-'}, "
+                         f"max {max(s['max_depth']) if s.get('max_depth') else '-'}, target {s.get('target_depth', '-')}"),
+        ("bus load", f"{bus.get('load', 0):.1%} worst case (budget {bus.get('budget', 0):.0%})"
+                     + (f", measured {s['bus_load_measured']:.1%}" if "bus_load_measured" in s else "")),
+        ("SYNC / feedback", f"{bus.get('sync_period_ms')} ms / every {bus.get('feedback_every')} SYNC"),
+        ("host jitter", f"peak {s.get('jitter_peak_ms', 0)} ms, longest loop gap {s.get('max_loop_gap_ms', 0)} ms"),
+        ("duration", f"{s.get('duration_s', 0)} s"),
+        ("following error", f"max {s.get('max_following_error_qc', 0):.0f} qc"),
+    ]
+    if s.get("final_error_qc") is not None:
+        rows.append(("final position", f"max {s['final_error_qc']} qc from the plan's last setpoints"))
+    if s.get("stop_message"):
+        rows.append(("stopped", s["stop_message"]))
+    from rich.markup import escape
+
+    for k, v in rows:
+        t.add_row(k, escape(str(v)))
+    return t
 
 
 def register(app: typer.Typer) -> None:
-    @app.command("stream", help="(not built yet) see README.")
-    def _cmd() -> None:
-        typer.echo("snake stream: not built yet in this version", err=True)
-        raise typer.Exit(2)
+    @app.command("stream")
+    def stream_cmd(
+        trial: Annotated[Path, typer.Argument(help="Plan trial file (.mcap) from `snake plan`.", show_default=False)],
+        iface: Annotated[Optional[str], typer.Option("--iface", help="CAN interface: can0 (SocketCAN), ixxat:0, pcan:PCAN_USBBUS1, virtual. Without it: the built-in EPOS2 emulator.", show_default="emulator")] = None,
+        bitrate: Annotated[Optional[int], typer.Option("--bitrate", help="Bit rate, bit/s.", show_default="the profile's")] = None,
+        dry_run: Annotated[bool, typer.Option("--dry-run", help="Do every check and the configuration reads; move nothing.")] = False,
+        output: Annotated[Optional[Path], typer.Option("--output", "-o", help="Stream log (.mcap) to write.", show_default="TRIAL.stream.mcap next to the trial")] = None,
+        can_log: Annotated[Optional[Path], typer.Option("--can-log", help="Record every CAN frame to this .asc/.blf/.log file.")] = None,
+        profile: Annotated[Optional[str], typer.Option("--profile", help="Robot profile (file or bundled name).", show_default="the profile attached to the trial")] = None,
+        json_out: Annotated[bool, typer.Option("--json", help="Print the summary as JSON on stdout.")] = False,
+        bus_budget: Annotated[float, typer.Option("--bus-budget", help="Allowed mean bus load, 0..1.")] = 0.6,
+        start_tolerance: Annotated[int, typer.Option("--start-tolerance", help="Allowed distance of each drive from the trial's start pose, qc.")] = 100,
+        reset_faults: Annotated[bool, typer.Option("--reset-faults", help="Clear drive faults before configuring instead of refusing.")] = False,
+        no_display: Annotated[bool, typer.Option("--no-display", help="No live display.")] = False,
+        emulate_fault: Annotated[Optional[list[str]], typer.Option("--emulate-fault", hidden=True, help="Inject a fault into the emulator: KIND[:NODE][@T][=VALUE].")] = None,
+    ) -> None:
+        """Stream a trial's PVT setpoints to every EPOS2 node (Interpolated Position Mode) with adaptive buffer control."""
+        from snakecli.cli.common import console, err_console, print_json
+        from snakecli.errors import InputError
+        from snakecli.hardware.streamer import StreamOptions, Streamer
+        from snakecli.io.profile import load_profile
+        from snakecli.io.streamlog import StreamLog
+        from snakecli.io.trial import read_plan
+
+        if not 0 < bus_budget <= 1:
+            raise InputError(f"--bus-budget: must be in (0, 1], got {bus_budget:g}")
+        if start_tolerance < 0:
+            raise InputError(f"--start-tolerance: must be >= 0 qc, got {start_tolerance}")
+        loaded = read_plan(trial)
+        prof = load_profile(profile) if profile else loaded.profile
+        out = output or default_stream_output(trial)
+        human = err_console if json_out else console
+        opts = StreamOptions(iface=iface, bitrate=bitrate, dry_run=dry_run, bus_budget=bus_budget,
+                             start_tolerance_qc=start_tolerance, reset_faults=reset_faults,
+                             faults=tuple(emulate_fault or ()), can_log=can_log)
+        meta = {"trial": str(trial), "profile_name": prof.name,
+                "interface": iface or "emulator", "dry_run": str(dry_run).lower()}
+        live = None
+        with StreamLog(out, source=trial, metadata=meta) as log:
+            if not no_display and human.is_terminal and not dry_run:
+                from rich.live import Live
+
+                live = Live(console=human, refresh_per_second=8, transient=True)
+            streamer = Streamer(loaded.plan, prof.robot, opts, log=log,
+                                on_update=(lambda snap: live.update(_render(snap))) if live else None,
+                                say=lambda s: human.print(s))
+            try:
+                if live is not None:
+                    live.start()
+                summary = streamer.run()
+            finally:
+                if live is not None:
+                    live.stop()
+                s = dict(streamer.summary)
+                s["log"] = str(out)
+                if s:
+                    log.summary(s)
+                if s.get("result", "").startswith("stopped"):
+                    human.print(_summary_table(s))
+                    human.print(f"stream log: {out}")
+        summary = dict(summary)
+        summary["log"] = str(out)
+        if json_out:
+            print_json(summary)
+        else:
+            human.print(_summary_table(summary))
+            human.print(f"stream log: {out}")

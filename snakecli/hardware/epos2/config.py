@@ -1,0 +1,100 @@
+"""The configuration sequence of one EPOS2 for PVT streaming, as data (pure).
+
+PDO mapping (CiA 301 procedure: disable the PDO, set type, clear the map, write entries, set
+the count, enable), written in NMT pre-operational:
+
+* RPDO1, COB-ID ``group_cob`` (0x200, shared by every node): controlword 0x6040 — one frame
+  starts (or stops) all axes at once;
+* RPDO2, COB-ID 0x300 + id, asynchronous (255): 0x20C1 PVT record (8 bytes, alone);
+* TPDO1, COB-ID 0x180 + id, on every ``feedback_every``-th SYNC: 0x6041 + 0x20C4:1 + 0x6064;
+* RPDO3/4 and TPDO2–4 disabled.
+
+Then the drive objects (EPOS2.md): heartbeat, mode 7, PVT sub mode −1, buffer warning levels,
+velocity/acceleration warning levels (0x6081 / 0x6083 = the profile's limits), stop ramps,
+buffer cleared; after NMT start, controlword 0x0006 → 0x000F and buffer access enabled.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from snakecli.hardware.epos2 import objects as ob
+
+PDO_DISABLED = 0x80000000
+GROUP_COB_ID = 0x200
+RECORD_COB_BASE = 0x300
+FEEDBACK_COB_BASE = 0x180
+
+
+@dataclass(frozen=True)
+class SdoWrite:
+    """One SDO download: ``value`` into ``index:sub`` (data type from the object table)."""
+
+    index: int
+    sub: int
+    value: int
+
+    @property
+    def data(self) -> bytes:
+        return ob.encode_value(ob.spec(self.index, self.sub), self.value)
+
+    def __str__(self) -> str:
+        return f"0x{self.index:04X}:{self.sub} = {self.value}"
+
+
+def _pdo(comm: int, mapping: int, cob: int, trans_type: int, entries: list[int]) -> list[SdoWrite]:
+    w = [SdoWrite(comm, 1, cob | PDO_DISABLED), SdoWrite(comm, 2, trans_type), SdoWrite(mapping, 0, 0)]
+    w += [SdoWrite(mapping, k + 1, e) for k, e in enumerate(entries)]
+    w += [SdoWrite(mapping, 0, len(entries)), SdoWrite(comm, 1, cob)]
+    return w
+
+
+def pdo_writes(node_id: int, *, feedback_every: int = 1, group_cob: int = GROUP_COB_ID) -> list[SdoWrite]:
+    """The PDO mapping writes of one node (in NMT pre-operational)."""
+    if not 1 <= feedback_every <= 240:
+        raise ValueError(f"feedback_every must be 1..240 SYNCs, got {feedback_every}")
+    w: list[SdoWrite] = []
+    w += _pdo(ob.RPDO_COMM, ob.RPDO_MAP, group_cob, 255, [ob.mapping_entry(ob.CONTROLWORD, 0, 16)])
+    w += _pdo(ob.RPDO_COMM + 1, ob.RPDO_MAP + 1, RECORD_COB_BASE + node_id, 255,
+              [ob.mapping_entry(ob.IP_DATA_RECORD, 0, 64)])
+    w += [SdoWrite(ob.RPDO_COMM + 2, 1, PDO_DISABLED | (0x400 + node_id)),
+          SdoWrite(ob.RPDO_COMM + 3, 1, PDO_DISABLED | (0x500 + node_id))]
+    w += _pdo(ob.TPDO_COMM, ob.TPDO_MAP, FEEDBACK_COB_BASE + node_id, feedback_every,
+              [ob.mapping_entry(ob.STATUSWORD, 0, 16), ob.mapping_entry(ob.IP_BUFFER_STATUS, 1, 16),
+               ob.mapping_entry(ob.POSITION_ACTUAL, 0, 32)])
+    w += [SdoWrite(ob.TPDO_COMM + n, 1, PDO_DISABLED | (0x180 + n * 0x100 + node_id)) for n in (1, 2, 3)]
+    return w
+
+
+@dataclass(frozen=True)
+class DriveSettings:
+    """Drive objects written before streaming (units: ms, rpm, rpm/s, records)."""
+
+    heartbeat_ms: int
+    velocity_warning_rpm: int
+    acceleration_warning_rpm_s: int
+    stop_deceleration_rpm_s: int
+    underflow_level: int = ob.DEFAULT_UNDERFLOW_LEVEL
+    overflow_level: int = ob.DEFAULT_OVERFLOW_LEVEL
+
+
+def drive_writes(s: DriveSettings) -> list[SdoWrite]:
+    """Drive configuration before enabling (mode, sub mode, levels, ramps, buffer cleared)."""
+    return [
+        SdoWrite(ob.PRODUCER_HEARTBEAT, 0, s.heartbeat_ms),
+        SdoWrite(ob.MODES_OF_OPERATION, 0, ob.MODE_IPM),
+        SdoWrite(ob.IP_SUB_MODE, 0, ob.SUB_MODE_PVT),
+        SdoWrite(ob.IP_BUFFER_STATUS, 2, s.underflow_level),
+        SdoWrite(ob.IP_BUFFER_STATUS, 3, s.overflow_level),
+        SdoWrite(ob.PROFILE_VELOCITY, 0, s.velocity_warning_rpm),
+        SdoWrite(ob.PROFILE_ACCELERATION, 0, s.acceleration_warning_rpm_s),
+        SdoWrite(ob.PROFILE_DECELERATION, 0, s.stop_deceleration_rpm_s),
+        SdoWrite(ob.QUICK_STOP_DECELERATION, 0, s.stop_deceleration_rpm_s),
+        SdoWrite(ob.IP_DATA_CONFIG, 6, 0),
+    ]
+
+
+def enable_writes() -> list[SdoWrite]:
+    """After NMT start: shutdown, enable operation, buffer access enabled (EPOS2.md order)."""
+    return [SdoWrite(ob.CONTROLWORD, 0, ob.CW_SHUTDOWN), SdoWrite(ob.CONTROLWORD, 0, ob.CW_ENABLE),
+            SdoWrite(ob.IP_DATA_CONFIG, 6, 1)]

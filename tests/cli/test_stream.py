@@ -1,0 +1,47 @@
+"""`snake stream` through app.main: exit codes, one-line errors, JSON summary, the log."""
+
+import json
+
+import pytest
+
+from snakecli.cli.app import main
+from snakecli.io.mcapfile import open_mcap
+from snakecli.io.profile import load_profile
+from snakecli.io.trial import write_plan
+
+from tests.hardware.synth import synthetic_plan
+
+
+@pytest.fixture(scope="module")
+def trial(tmp_path_factory):
+    d = tmp_path_factory.mktemp("trial")
+    return write_plan(synthetic_plan(30, 20), load_profile(), "x,y,z\n0,0,1235\n", "synth", d / "synth.plan.mcap")
+
+
+def test_stream_to_emulator_json(trial, capsys):
+    code = main(["stream", str(trial), "--json", "--no-display"])
+    out = capsys.readouterr()
+    assert code == 0, out.err[-800:]
+    s = json.loads(out.out)
+    assert s["result"] == "completed" and s["underflows"] == 0 and s["records_sent"] == 36 * 30
+    assert "emulator" in out.err
+    f = open_mcap(trial.with_name("synth.plan.stream.mcap"), kind="stream")
+    assert f.metadata["snake.summary"]["result"] == "completed"
+
+
+def test_fault_exit_code_and_one_line(trial, tmp_path, capsys):
+    out = tmp_path / "log.mcap"
+    code = main(["stream", str(trial), "-o", str(out), "--no-display", "--emulate-fault", "emcy:12@0.2=0x8611"])
+    err = capsys.readouterr().err
+    assert code == 5
+    last = err.strip().splitlines()[-1]
+    assert last.startswith("snake: drive fault: node 12: EMCY 0x8611 following error")
+    assert open_mcap(out, kind="stream").metadata["snake.summary"]["stop_node"] == "12"
+
+
+def test_dry_run_and_bad_options(trial, tmp_path, capsys):
+    assert main(["stream", str(trial), "--dry-run", "-o", str(tmp_path / "d.mcap")]) == 0
+    assert main(["stream", str(tmp_path / "nope.mcap")]) == 3
+    assert main(["stream", str(trial), "--bus-budget", "0.1", "-o", str(tmp_path / "b.mcap")]) == 4
+    assert "exceeds the budget" in capsys.readouterr().err
+    assert main(["stream", str(trial), "--emulate-fault", "bogus", "-o", str(tmp_path / "c.mcap")]) == 3

@@ -1,0 +1,59 @@
+"""Engine fault rules with hand-made feedback frames (no bus)."""
+
+import struct
+
+from snakecli.hardware.session import build_session
+
+from tests.hardware.synth import synthetic_arrays
+
+
+def engine():
+    pos, vel, seg = synthetic_arrays(100, 20, nodes=2)
+    e = build_session(pos, vel, seg, (1, 2), bitrate=1_000_000, heartbeat_ms=100, counts_per_turn=2000).engine
+    e.prefill(0.0)
+    e.mark_started(0.0)
+    return e
+
+
+def tpdo(sw=0x1237, ips=0xC000, pos=0):
+    return struct.pack("<HHi", sw, ips, pos)
+
+
+def test_warning_bit_that_does_not_clear_stops():
+    e = engine()
+    t = 0.02
+    while e.stop is None and t < 1.0:
+        e.feed(0x181, tpdo(ips=0xC000 | 0x0004), t)  # velocity warning
+        e.feed(0x182, tpdo(), t)
+        t += 0.02
+    assert e.stop is not None and e.stop.kind == "warning" and e.stop.node == 1
+    assert t - 0.02 <= e.cfg.warning_timeout_s + 0.05
+
+
+def test_emcy_and_error_bits_name_node_and_code():
+    e = engine()
+    e.feed(0x082, struct.pack("<HBB", 0xFF0C, 1, 0) + struct.pack("<H", 0x0100) + b"\0\0", 0.05)
+    assert e.stop.kind == "underflow" and e.stop.node == 2 and e.stop.code == 0xFF0C and e.underflows == 1
+    e2 = engine()
+    e2.feed(0x181, tpdo(ips=0xC200), 0.05)
+    assert e2.stop.kind == "overflow" and "overflow error" in e2.stop.message
+
+
+def test_silent_node_and_reboot():
+    e = engine()
+    e.feed(0x181, tpdo(), 0.02)
+    e.feed(0x182, tpdo(), 0.02)
+    e.check(0.25)  # everybody quiet for 230 ms: a host or bus stall, not a dead node
+    assert e.stop is None
+    e.feed(0x182, tpdo(), 0.2)
+    e.check(0.2)
+    assert e.stop.kind == "silent" and e.stop.node == 1
+    e2 = engine()
+    e2.feed(0x702, b"\x00", 0.1)
+    assert e2.stop.kind == "reset" and e2.stop.node == 2
+
+
+def test_deviation_from_plan_stops():
+    e = engine()
+    e.feed(0x181, tpdo(pos=50_000), 0.5)
+    assert e.stop.kind == "deviation" and e.stop.node == 1

@@ -1,0 +1,140 @@
+"""End to end on python-can's virtual bus: the streamer (python-canopen) against the emulator thread.
+
+Short trials (30 records of 20 ms): every fault must stop every axis within one segment of its
+detection, name the node and the cause, raise the right error, and leave a readable stream log.
+"""
+
+from __future__ import annotations
+
+import pytest
+
+from snakecli.errors import BusError, DriveFault, LimitViolation, StreamAborted
+from snakecli.hardware.streamer import StreamOptions, Streamer
+from snakecli.io.mcapfile import open_mcap
+from snakecli.io.profile import load_profile
+from snakecli.io.streamlog import StreamLog
+
+from tests.hardware.synth import synthetic_plan
+
+SEG = 0.020
+
+
+@pytest.fixture(scope="module")
+def robot():
+    return load_profile().robot
+
+
+def stream(tmp_path, robot, faults=(), on_update=None, **kw):
+    plan = synthetic_plan(30, 20)
+    out = tmp_path / "s.mcap"
+    err = None
+    with StreamLog(out) as log:
+        st = Streamer(plan, robot, StreamOptions(faults=tuple(faults), **kw), log=log, on_update=on_update)
+        try:
+            st.run()
+        except Exception as exc:  # noqa: BLE001 - checked by the caller
+            err = exc
+        log.summary(st.summary)
+    return st, plan, err, open_mcap(out, kind="stream")
+
+
+def test_whole_trial_every_node_gets_exactly_the_plan(tmp_path, robot):
+    st, plan, err, f = stream(tmp_path, robot, can_log=tmp_path / "bus.asc")
+    assert err is None and st.summary["result"] == "completed"
+    for j, (n, node) in enumerate(sorted(st.runner.nodes.items())):
+        got = [(r.position, r.velocity, r.time_ms) for r in node.records_received]
+        want = [(int(plan.motor_position[k, j]), int(plan.motor_velocity[k, j]), int(plan.segment_ms[k]))
+                for k in range(30)]
+        assert got == want
+        assert node.position_actual(node.now) == plan.motor_position[-1, j]
+        assert node.underflows == 0
+    assert st.summary["underflows"] == 0 and st.summary["final_error_qc"] == 0
+    assert len(f.topic("/stream/sent")) == 36 * 30
+    assert f.topic("/stream/feedback") and f.metadata["snake.summary"]["result"] == "completed"
+    assert (tmp_path / "bus.asc").stat().st_size > 1000 and st.summary["can_log_frames"] > 36 * 30
+
+
+def _stopped_in_time(st, err, node_excluded):
+    eng = st.eng
+    first = next(e for e in eng.events if e.level == "error")
+    detected = eng.t0 + first.t
+    base = st.runner._t0
+    for n, node in st.runner.nodes.items():
+        if n == node_excluded or node.dead or node.underflows or node.emcy_sent:
+            continue
+        assert node.stop_command_at is not None, f"node {n} never got the stop"
+        assert node.stop_command_at + base - detected <= SEG, f"node {n} stopped late"
+
+
+@pytest.mark.parametrize("fault,node,kinds,text", [
+    ("die:5@0.2", 5, ("silent",), "silent"),
+    ("emcy:7@0.2=0x8110", 7, ("emcy",), "EMCY 0x8110 CAN overrun"),
+    ("following:6@0.15", 6, ("emcy",), "following error"),
+    # lost records show up as a persistent underflow warning, a contradiction of the host's count,
+    # or the drive finishing early, depending on where the feedback samples fall
+    ("drop:4@12=3", 4, ("underflow", "lost", "ip_stopped"), "node 4"),
+    ("nostart:9", 9, ("not_started",), "did not start"),
+])
+def test_faults_stop_every_axis(tmp_path, robot, fault, node, kinds, text):
+    st, plan, err, f = stream(tmp_path, robot, faults=[fault])
+    assert isinstance(err, DriveFault) and err.node == node and text in str(err)
+    assert st.summary["stop_kind"] in kinds and st.summary["stop_node"] == node
+    _stopped_in_time(st, err, node)
+    events = f.topic("/stream/events")
+    assert any(e["level"] == "error" and e["node"] == node for e in events)
+    assert f.metadata["snake.summary"]["result"].startswith("stopped")
+
+
+def test_host_stall_longer_than_the_buffers_underflows(tmp_path, robot):
+    st, plan, err, f = stream(tmp_path, robot, faults=["stall@0.1=300"])
+    assert isinstance(err, DriveFault) and "underflow" in str(err)
+    assert any(n.underflows for n in st.runner.nodes.values())
+
+
+def test_short_host_stall_is_absorbed(tmp_path, robot):
+    st, plan, err, f = stream(tmp_path, robot, faults=["stall@0.2=50"])
+    assert err is None and st.summary["underflows"] == 0 and st.summary["max_loop_gap_ms"] >= 50
+
+
+def test_bus_off_is_a_bus_error(tmp_path, robot):
+    st, plan, err, f = stream(tmp_path, robot, faults=["busoff@0.2"])
+    assert isinstance(err, BusError) and "bus off" in str(err)
+    assert any("bus off" in e["message"] for e in f.topic("/stream/events"))
+
+
+def test_ctrl_c_halts_every_axis(tmp_path, robot):
+    calls = {"n": 0}
+
+    def interrupt(snapshot):
+        calls["n"] += 1
+        if snapshot.t > 0.15:
+            raise KeyboardInterrupt
+
+    st, plan, err, f = stream(tmp_path, robot, on_update=interrupt)
+    assert isinstance(err, StreamAborted) and "Ctrl-C" in str(err)
+    _stopped_in_time(st, err, None)
+    assert all(n.state.name == "OPERATION_ENABLED" for n in st.runner.nodes.values())  # halt keeps enabled
+
+
+def test_missing_node_refused_before_anything_moves(tmp_path, robot):
+    st, plan, err, f = stream(tmp_path, robot, faults=["missing:3"])
+    assert isinstance(err, DriveFault) and err.node == 3 and "did not answer" in str(err)
+    assert all(not n.records_received for n in st.runner.nodes.values())
+
+
+def test_late_sdo_answers_beyond_timeout_are_missing(tmp_path, robot):
+    st, plan, err, f = stream(tmp_path, robot, faults=["late:8=0.5"], sdo_timeout_s=0.1)
+    assert isinstance(err, DriveFault) and err.node == 8
+
+
+def test_start_pose_mismatch_refused_with_difference(tmp_path, robot):
+    st, plan, err, f = stream(tmp_path, robot, faults=["offset:5=1000"])
+    assert isinstance(err, LimitViolation) and "node 5 at 1000 qc" in str(err) and "+1000" in str(err)
+    assert all(n.state.name == "SWITCH_ON_DISABLED" and not n.records_received for n in st.runner.nodes.values())
+
+
+def test_dry_run_moves_nothing(tmp_path, robot):
+    st, plan, err, f = stream(tmp_path, robot, dry_run=True)
+    assert err is None and st.summary["result"] == "dry-run"
+    assert all(n.mode == 0 and not n.records_received for n in st.runner.nodes.values())
+    assert f.snake["home"]
