@@ -50,7 +50,13 @@ def register(app: typer.Typer) -> None:
         from snakecli.core.plan import summarize
 
         summary = summarize(plan)
-        write_plan(plan, prof, text, str(path), out, tf=not no_tf)
+        from snakecli.cli.common import err_console
+
+        if json_out or not err_console.is_terminal:
+            write_plan(plan, prof, text, str(path), out, tf=not no_tf)
+        else:
+            with err_console.status(f"writing {out} ({plan.samples} samples)"):
+                write_plan(plan, prof, text, str(path), out, tf=not no_tf)
         summary["output"] = str(out)
         summary["profile"] = prof.name
         if json_out:
@@ -85,6 +91,19 @@ def _run(method: "Method", robot, spec, tolerance, *, quiet: bool):
         return plan_with(cb)
 
 
+def _runs(values: list[float]) -> str:
+    """``[9.94, 3.19, 3.19, 3.19]`` → ``9.94, 3 × 3.19`` (durations to 0.01 s)."""
+    out: list[str] = []
+    i = 0
+    while i < len(values):
+        j = i
+        while j + 1 < len(values) and f"{values[j + 1]:.2f}" == f"{values[i]:.2f}":
+            j += 1
+        out.append(f"{values[i]:.2f}" if j == i else f"{j - i + 1} × {values[i]:.2f}")
+        i = j + 1
+    return ", ".join(out)
+
+
 def _render(s: dict) -> None:
     from rich.table import Table
 
@@ -98,7 +117,7 @@ def _render(s: dict) -> None:
         ("output", s["output"]),
         ("duration", f"{s['duration_s']:.3f} s, {s['samples']} samples at T = {s['control_period_s'] * 1000:g} ms"),
         ("segments", f"{s['segments']}{' (segment 0 is the lead-in)' if s['lead_in'] else ''}: "
-                     + ", ".join(f"{d:.2f}" for d in segs) + " s" if segs else str(s["segments"])),
+                     + _runs(segs) + " s" if segs else str(s["segments"])),
         ("peak tip speed", f"{s['peak_tip_speed_mm_s']:.3f} mm/s"),
         ("peak tip acceleration", f"{s['peak_tip_acceleration_mm_s2']:.3f} mm/s²"),
         ("peak joint angle / speed", f"{s['peak_joint_angle_deg']:.2f} deg / {s['peak_joint_speed_deg_s']:.3f} deg/s"),

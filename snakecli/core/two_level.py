@@ -114,7 +114,7 @@ def sample_task(robot: Robot, path: PathSpec) -> TaskSamples:
         frac = s / h_eff
         dfrac = v / h_eff
         ts.append(t0 + tl)
-        ps.append(wp[k] + np.outer(s if h >= 1e-12 else 0 * s, u))
+        ps.append(wp[k] + np.outer(s, u))  # u = 0 on an orientation-only segment
         ps[-1][-1] = wp[k + 1]  # the vertex exactly
         vs.append(np.outer(v, u))
         accs.append(np.outer(a, u))

@@ -93,3 +93,10 @@ def test_help_does_not_import_heavy_libraries():
             "print(','.join(heavy))")
     r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
     assert r.returncode == 0 and r.stdout.strip() == "", r.stdout
+
+
+def test_segment_durations_are_summarised_as_runs():
+    from snakecli.cli.plan import _runs
+
+    assert _runs([9.94, 3.19, 3.19, 3.19, 1.0]) == "9.94, 3 × 3.19, 1.00"
+    assert _runs([2.0]) == "2.00"
