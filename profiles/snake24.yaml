@@ -26,7 +26,8 @@ actuators:
   mm_per_output_turn: 2.0        # cable travel per output turn
   sign: 1                        # +1: positive motor counts lengthen the cable; or a list of 36
   max_speed_rpm: 8000            # motor shaft speed limit (EC-MAX30 nominal range)
-  max_acceleration_rpm_s: 20000  # motor shaft acceleration limit checked before streaming
+  max_acceleration_rpm_s: 50000  # motor shaft acceleration limit checked before streaming (the iterative
+                                 # square peaks at ~24,000 rpm/s; the motor alone could do far more)
 
 can:
   # node 3(k-1)+j drives cable j of section k; give `nodes: [..36 ids..]` to change the wiring

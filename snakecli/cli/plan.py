@@ -123,7 +123,8 @@ def _render(s: dict) -> None:
         ("peak joint angle / speed", f"{s['peak_joint_angle_deg']:.2f} deg / {s['peak_joint_speed_deg_s']:.3f} deg/s"),
         ("peak cable speed", f"{s['peak_cable_speed_mm_s']:.4f} mm/s"),
         ("peak motor speed / accel.", f"{s['peak_motor_speed_rpm']} rpm / {s['peak_motor_acceleration_rpm_s']:.0f} rpm/s"),
-        ("worst IK residual", f"{s['worst_ik_residual_mm'] * 1000:.4f} µm"),
+        ("worst IK residual" if s["method"] == "two-level" else "worst distance to the path",
+         f"{s['worst_ik_residual_mm'] * 1000:.4f} µm"),
     ]
     if "tolerance_mm" in s:
         rows.append(("tolerance SP", f"{s['tolerance_mm']} mm"))
