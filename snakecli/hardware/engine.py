@@ -92,7 +92,8 @@ class NodeFeedback:
     ip_status: int = 0
     position: int = 0
     t: float = -math.inf
-    heard: float = -math.inf
+    heard: float = -math.inf  # any frame (TPDO, heartbeat, EMCY)
+    fed: float = -math.inf  # TPDO feedback only (all nodes answer the same SYNC)
     ip_seen: bool = False
     warn_since: float | None = None
     deviation: float = 0.0
@@ -191,6 +192,7 @@ class StreamEngine:
         self.ctl.start(t0)
         for f in self.fb:
             f.heard = max(f.heard, t0)
+            f.fed = max(f.fed, t0)
         self.event(t0, "info", None, None, "start: all axes (one controlword frame)")
 
     def tick(self, now: float) -> list[tuple[int, bytes, int, int]]:
@@ -227,7 +229,8 @@ class StreamEngine:
     def _feedback(self, j: int, node: int, data: bytes, t: float) -> None:
         sw, ips, pos = struct.unpack("<HHi", data)
         f = self.fb[j]
-        f.statusword, f.ip_status, f.position, f.t, f.heard = sw, ips, pos, t, t
+        f.statusword, f.ip_status, f.position, f.t = sw, ips, pos, t
+        f.heard, f.fed = max(f.heard, t), max(f.fed, t)
         if self.t0 is None:
             return
         rel = self.rel(t)
@@ -321,16 +324,23 @@ class StreamEngine:
             self.fail(t, "nmt", f"drive left NMT operational ({name})", node, state)
 
     def check(self, now: float) -> None:
-        """Time-outs: a node silent while the others are heard, or silent for too long."""
+        """Time-outs: a node whose TPDOs stopped while the others' still come, or silent for too long.
+
+        The relative rule compares TPDO feedback only: every node answers the same SYNC, so a
+        SYNC gap (host or bus stall) delays them all alike. Heartbeats arrive at each node's own
+        phase and would make a SYNC gap look like one silent node; they count for the absolute
+        rule only.
+        """
         if self.t0 is None:
             return
-        newest = max(f.heard for f in self.fb)
+        newest = max(f.fed for f in self.fb)
         for j, f in enumerate(self.fb):
-            rel, gap = newest - f.heard, now - f.heard
+            rel, gap = newest - f.fed, now - f.heard
             if rel > self.cfg.silent_timeout_s or gap > self.cfg.silent_abs_s:
                 others = rel > self.cfg.silent_timeout_s
                 limit = self.cfg.silent_timeout_s if others else self.cfg.silent_abs_s
-                self.fail(now, "silent", f"silent for {gap * 1000:.0f} ms{' while the others answer' if others else ''} "
+                silent = (now - f.fed) if others else gap
+                self.fail(now, "silent", f"silent for {silent * 1000:.0f} ms{' while the others answer' if others else ''} "
                                          f"(limit {limit * 1000:.0f} ms)", self.cfg.nodes[j], None)
                 return
 

@@ -38,6 +38,12 @@ def host_tick_for(segment_s: float) -> float:
     return min(0.02, max(0.002, segment_s / 4.0))
 
 
+#: shortest "silent while the others answer" time-out, s (see :func:`build_session`)
+SILENT_FLOOR_S = 0.12
+#: shortest time a buffer warning bit may stay set before the trial is stopped, s
+WARNING_FLOOR_S = 0.12
+
+
 def build_session(position: np.ndarray, velocity: np.ndarray, segment_ms: np.ndarray, nodes: tuple[int, ...], *,
                   bitrate: int, heartbeat_ms: int, counts_per_turn: float, bus_budget: float = 0.6,
                   params: BufferParams | None = None, max_deviation_qc: float = 2000.0) -> Session:
@@ -61,11 +67,16 @@ def build_session(position: np.ndarray, velocity: np.ndarray, segment_ms: np.nda
                            frame_s=frame_time(8, bitrate))
     latency = len(nodes) * frame_time(8, bitrate) + 0.002
     fb = budget.feedback_period_s
-    silent = min(1.5 * hb_s if hb_s > 0 else math.inf, 3.0 * fb + latency + 0.01)
+    # The host is not real-time: on a loaded machine all feedback can pause for ~100 ms together
+    # and one node's frames can lag its neighbours' by 80–100 ms. A node is called silent only
+    # past SILENT_FLOOR_S (but never later than 1.5 heartbeats), and a warning bit must persist
+    # WARNING_FLOOR_S before it stops the trial (a real underflow faults the drive by itself,
+    # and that stops every axis at once anyway).
+    silent = min(1.5 * hb_s if hb_s > 0 else math.inf, max(3.0 * fb + latency + 0.01, SILENT_FLOOR_S))
     cfg = EngineConfig(
         nodes=tuple(int(n) for n in nodes), counts_per_turn=counts_per_turn, feedback_period_s=fb,
         latency_s=latency, silent_timeout_s=silent, silent_abs_s=max(1.5 * hb_s, 0.3),
-        warning_timeout_s=max(2.0 * fb, 3.0 * segment_s) + latency,
+        warning_timeout_s=max(2.0 * fb, 3.0 * segment_s, WARNING_FLOOR_S) + latency,
         max_deviation_qc=max_deviation_qc, start_grace_s=2.0 * fb + latency + 0.05,
     )
     return Session(budget=budget, tick_s=tick, engine=StreamEngine(position, velocity, seg, cfg, ctl))

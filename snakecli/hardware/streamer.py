@@ -24,6 +24,7 @@ import itertools
 import logging
 import os
 import queue
+import struct
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -33,7 +34,7 @@ import numpy as np
 
 from snakecli.core.model import Robot
 from snakecli.core.plan import Plan
-from snakecli.errors import BusError, DriveFault, LimitViolation, StreamAborted, TrialFormatError
+from snakecli.errors import BusError, DriveFault, InputError, LimitViolation, SnakeError, StreamAborted, TrialFormatError
 from snakecli.hardware.engine import Event, StopReason
 from snakecli.hardware.epos2 import config as cfg
 from snakecli.hardware.epos2 import objects as ob
@@ -44,6 +45,7 @@ from snakecli.hardware.interfaces import BusSpec, echoes_own, open_bus, parse_if
 from snakecli.hardware.session import Session, build_session
 
 _channels = itertools.count()
+MIN_BITRATE, MAX_BITRATE = 10_000, 1_000_000  #: classic CAN (CiA 301 bit timings)
 logging.getLogger("canopen").addHandler(logging.NullHandler())
 logging.getLogger("canopen").propagate = False
 
@@ -137,8 +139,22 @@ class Streamer:
         self.on_update = on_update
         self.say = say or (lambda s: None)
         self.nodes = tuple(int(n) for n in robot.can.nodes)
-        self.bitrate = int(options.bitrate or robot.can.bitrate)
+        if options.bitrate is not None and not MIN_BITRATE <= options.bitrate <= MAX_BITRATE:
+            raise InputError(f"--bitrate {options.bitrate}: a CAN bitrate is {MIN_BITRATE}..{MAX_BITRATE} bit/s "
+                             f"(EPOS2: 1000000 typical)")
+        self.bitrate = int(options.bitrate if options.bitrate is not None else robot.can.bitrate)
+        if not 0 < options.bus_budget <= 1:
+            raise InputError(f"--bus-budget: must be in (0, 1], got {options.bus_budget:g}")
+        if options.can_log is not None:
+            from snakecli.hardware.canlog import SUFFIXES
+
+            if Path(options.can_log).suffix.lower() not in SUFFIXES:
+                raise InputError(f"--can-log {options.can_log}: use a .asc, .blf or .log file")
         node_faults, self.host_faults = build_faults(list(options.faults))
+        unknown = sorted(set(node_faults) - set(self.nodes))
+        if unknown:
+            raise InputError(f"--emulate-fault: node {unknown[0]} is not one of the profile's nodes "
+                             f"({self.nodes[0]}..{self.nodes[-1]})")
         self.node_faults = node_faults
         if options.faults and options.iface is not None:
             raise TrialFormatError("--emulate-fault needs the emulator (no --iface)")
@@ -151,6 +167,8 @@ class Streamer:
         self._rx: queue.Queue = queue.Queue()
         self._logged_events = 0
         self.session: Session | None = None
+        self.eng = None
+        self._nmt_started = False
         self.home: dict[int, dict[str, int]] = {}
 
     # -- public ----------------------------------------------------------------------------------
@@ -172,6 +190,8 @@ class Streamer:
                 f"{b.feedback_load:.0%}); use longer segments or --bus-budget")
         self._event(-1.0, "info", None, None, f"bus budget: {b.load:.1%} of {self.bitrate} bit/s worst case "
                     f"(SYNC {b.sync_period_s * 1000:.0f} ms, feedback every {b.feedback_every})")
+        import can
+
         try:
             self._open()
             self._discover_and_check()
@@ -182,8 +202,36 @@ class Streamer:
             self._configure()
             self._stream()
             return self.summary
+        except KeyboardInterrupt:
+            if self.eng is not None and self.eng.t0 is not None:  # a second Ctrl-C while stopping
+                self._setup_stop("interrupted (Ctrl-C) while stopping")
+                raise StreamAborted("interrupted (Ctrl-C) while stopping: stop sent to all axes again") from None
+            self._setup_stop("interrupted (Ctrl-C) before the start")
+            raise StreamAborted("interrupted (Ctrl-C) before the start: nothing moved"
+                                + ("; quick stop sent to all axes" if self._nmt_started else "")) from None
+        except can.CanError as exc:
+            self._setup_stop(f"CAN error: {exc}")
+            raise BusError(f"CAN error on {self.summary.get('interface')}: {exc}") from None
+        except SnakeError as exc:
+            if self.eng is None or self.eng.t0 is None:
+                self._setup_stop(str(exc))
+            raise
         finally:
             self._close()
+
+    def _setup_stop(self, why: str) -> None:
+        """A failure or Ctrl-C before (or while) streaming: log it and, once the drives may be
+        enabled (after NMT start, the shared controlword RPDO is mapped on every node), send
+        one quick-stop frame to all of them."""
+        self.summary.setdefault("result", f"stopped: {why}" if self._nmt_started else f"refused: {why}")
+        self._event(-1.0, "error", None, None, why)
+        if not self._nmt_started or self.network is None:
+            return
+        try:
+            self.network.send_message(cfg.GROUP_COB_ID, struct.pack("<H", ob.CW_QUICK_STOP))
+            self._event(-1.0, "error", None, None, f"quick stop sent to all axes: {why}")
+        except Exception as exc:  # noqa: BLE001 - the bus may be gone; drives hold (no records)
+            self._event(-1.0, "error", None, None, f"quick stop could not be sent: {exc}")
 
     # -- bus ---------------------------------------------------------------------------------------
     def _open(self) -> None:
@@ -203,7 +251,13 @@ class Streamer:
             spec = parse_iface(self.opt.iface)
         echo = self.opt.can_log is not None and echoes_own(spec)
         bus = open_bus(spec, self.bitrate, receive_own_messages=echo)
-        net = canopen.Network(bus)
+        try:
+            self._connect(canopen.Network(bus), echo)
+        except BaseException:
+            bus.shutdown()  # nothing else owns it yet
+            raise
+
+    def _connect(self, net: Any, echo: bool) -> None:
         if self.opt.can_log is not None:
             from snakecli.hardware.canlog import CanLog
 
@@ -253,8 +307,11 @@ class Streamer:
         except Exception as exc:
             raise BusError(f"cannot send on {self.summary['interface']}: {exc}") from None
         time.sleep(0.01)
-        missing = []
+        present = self._probe()
+        missing = [n for n in self.nodes if n not in present]
         for n in self.nodes:
+            if n in missing:
+                continue
             d = Epos2Drive(net, n, sdo_timeout_s=self.opt.sdo_timeout_s)
             try:
                 vendor, product, revision = d.identity()
@@ -266,6 +323,7 @@ class Streamer:
                                  node=n, code=vendor)
             self.drives[n] = d
         if missing:
+            missing.sort()
             names = ", ".join(str(n) for n in missing)
             raise DriveFault(f"node{'s' if len(missing) > 1 else ''} {names} did not answer (SDO identity 0x1018); "
                              f"check power, wiring and node ids", node=missing[0], code=ob.ABORT_TIMEOUT)
@@ -309,6 +367,30 @@ class Streamer:
                                  f"{'; '.join(off[:3])}{more}; move the robot to the trial's start pose first")
         self._event(-1.0, "info", None, None, "checks passed: nodes, faults, limits, start pose")
 
+    def _probe(self) -> set[int]:
+        """The nodes that answer an SDO read of 0x1018:1, asked all at once (one time-out in all,
+        not one per missing node: 36 absent nodes took 11 s one by one)."""
+        net = self.network
+        present: set[int] = set()
+
+        def on_reply(can_id: int, data: bytearray, timestamp: float) -> None:
+            if len(data) == 8 and data[1:4] == b"\x18\x10\x01":  # expedited answer or abort for 0x1018:1
+                present.add(can_id - 0x580)
+
+        for n in self.nodes:
+            net.subscribe(0x580 + n, on_reply)
+        try:
+            request = bytes([0x40, 0x18, 0x10, 0x01, 0, 0, 0, 0])  # initiate upload 0x1018:1
+            for n in self.nodes:
+                net.send_message(0x600 + n, request)
+            deadline = time.monotonic() + self.opt.sdo_timeout_s + len(self.nodes) * 0.0003
+            while time.monotonic() < deadline and len(present) < len(self.nodes):
+                time.sleep(0.005)
+        finally:
+            for n in self.nodes:
+                net.unsubscribe(0x580 + n, on_reply)
+        return set(present)
+
     # -- configuration -------------------------------------------------------------------------
     def _configure(self) -> None:
         sess = self.session
@@ -320,6 +402,7 @@ class Streamer:
             underflow_level=sess.controller.params.underflow_level, overflow_level=sess.controller.params.overflow_level)
         for n in self.nodes:
             self.drives[n].write_all(cfg.pdo_writes(n, feedback_every=sess.budget.feedback_every))
+        self._nmt_started = True  # from here on drives may be enabled: failures send a quick stop
         self.network.nmt.send_command(0x01)  # NMT start all
         time.sleep(0.005)
         for n in self.nodes:
@@ -388,7 +471,7 @@ class Streamer:
         warns = [e.message for e in eng.events if e.level != "info"][-3:]
         load = self.session.budget.load
         if self.runner is not None:
-            load = self.runner.clock.load(self.runner.now() - 1.0, self.runner.now())
+            load = self.runner.bus_load(1.0)
         self.on_update(Snapshot(t=rel, duration=eng.ctl.duration, consumed=eng.ctl.consumed(now),
                                 records=eng.ctl.n_records, depth=eng.depth(now), target=eng.ctl.target,
                                 following_error=np.array([f.deviation for f in eng.fb]), bus_load=load,
@@ -501,8 +584,9 @@ class Streamer:
             final_error_qc=int(np.abs(err).max()) if eng.stop is None else None,
         )
         if self.runner is not None and eng.t0 is not None:
-            s["bus_load_measured"] = round(self.runner.clock.load(), 4)
-            s["bus_load_peak"] = round(self.runner.clock.peak_load(), 4)
+            mean, peak = self.runner.inspect_clock(lambda c: (c.load(), c.peak_load()))
+            s["bus_load_measured"] = round(mean, 4)
+            s["bus_load_peak"] = round(peak, 4)
         if eng.stop is not None:
             s.update(stop_kind=eng.stop.kind, stop_node=eng.stop.node, stop_code=eng.stop.code,
                      stop_message=eng.stop.message)

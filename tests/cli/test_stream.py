@@ -45,3 +45,19 @@ def test_dry_run_and_bad_options(trial, tmp_path, capsys):
     assert main(["stream", str(trial), "--bus-budget", "0.1", "-o", str(tmp_path / "b.mcap")]) == 4
     assert "exceeds the budget" in capsys.readouterr().err
     assert main(["stream", str(trial), "--emulate-fault", "bogus", "-o", str(tmp_path / "c.mcap")]) == 3
+
+
+@pytest.mark.parametrize("args,text", [
+    (["--bitrate", "0"], "--bitrate 0"),  # was taken as "the profile's" and streamed
+    (["--bitrate", "-5"], "--bitrate -5"),  # was a ValueError traceback from time.sleep
+    (["--bitrate", "2000000"], "10000..1000000"),
+    (["--can-log", "bus.txt"], ".asc, .blf or .log"),
+    (["--emulate-fault", "missing:99"], "node 99 is not one of the profile's nodes"),  # was silently ignored
+])
+def test_bad_stream_options_are_one_line_before_any_bus(trial, tmp_path, capsys, args, text):
+    code = main(["stream", str(trial), "--no-display", "-o", str(tmp_path / "x.mcap")] + args)
+    err = capsys.readouterr().err
+    assert code == 3, err[-600:]
+    lines = [ln for ln in err.strip().splitlines() if ln.strip()]
+    assert lines[-1].startswith("snake: input:") and text in lines[-1]
+    assert "Traceback" not in err and "not properly shut down" not in err

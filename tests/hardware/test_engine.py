@@ -57,3 +57,36 @@ def test_deviation_from_plan_stops():
     e = engine()
     e.feed(0x181, tpdo(pos=50_000), 0.5)
     assert e.stop.kind == "deviation" and e.stop.node == 1
+
+
+def test_sync_gap_with_staggered_heartbeats_is_not_a_silent_node():
+    """A 115 ms SYNC gap (seen on a loaded host): no TPDOs from anyone, but node 2's heartbeat
+    falls inside the gap. That is a host/bus stall, not node 1 going silent."""
+    e = engine()
+    t = 0.02
+    while t < 0.2:
+        e.feed(0x181, tpdo(), t)
+        e.feed(0x182, tpdo(), t)
+        e.check(t)
+        t += 0.02
+    last = t - 0.02
+    e.feed(0x702, b"\x05", last + 0.1)  # node 2's heartbeat inside the gap; node 1's is later
+    e.check(last + 0.1)
+    assert e.stop is None, e.stop
+    e.feed(0x181, tpdo(), last + 0.115)
+    e.feed(0x182, tpdo(), last + 0.115)
+    e.check(last + 0.115)
+    assert e.stop is None
+
+
+def test_dead_node_still_detected_while_the_others_feed_back():
+    e = engine()
+    t = 0.02
+    while e.stop is None and t < 1.0:
+        e.feed(0x182, tpdo(), t)
+        if t < 0.1:
+            e.feed(0x181, tpdo(), t)
+        e.check(t)
+        t += 0.02
+    assert e.stop is not None and e.stop.kind == "silent" and e.stop.node == 1
+    assert t - 0.1 <= e.cfg.silent_timeout_s + 0.05

@@ -17,6 +17,7 @@ from snakecli.io.streamlog import StreamLog
 from tests.hardware.synth import synthetic_plan
 
 SEG = 0.020
+REALTIME_STOP_S = 0.25
 
 
 @pytest.fixture(scope="module")
@@ -63,7 +64,12 @@ def _stopped_in_time(st, err, node_excluded):
         if n == node_excluded or node.dead or node.underflows or node.emcy_sent:
             continue
         assert node.stop_command_at is not None, f"node {n} never got the stop"
-        assert node.stop_command_at + base - detected <= SEG, f"node {n} stopped late"
+        # real time on a shared host: bounded loosely here; "within one segment" is asserted on the
+        # bus-time model's simulated clock in test_sim.py
+        assert node.stop_command_at + base - detected <= REALTIME_STOP_S, f"node {n} stopped late"
+    # nothing but the stop went out after the detection: no node holds more records than were sent
+    for j, n in enumerate(sorted(st.runner.nodes)):
+        assert len(st.runner.nodes[n].records_received) <= int(eng.ctl.sent[j])
 
 
 @pytest.mark.parametrize("fault,node,kinds,text", [
@@ -138,3 +144,66 @@ def test_dry_run_moves_nothing(tmp_path, robot):
     assert err is None and st.summary["result"] == "dry-run"
     assert all(n.mode == 0 and not n.records_received for n in st.runner.nodes.values())
     assert f.snake["home"]
+
+
+def test_ctrl_c_during_configuration_stops_enabled_axes_and_is_one_error(tmp_path, robot, monkeypatch):
+    """Ctrl-C while node 10 is being configured: nodes 1..9 are already enabled. They must get the
+    quick stop, the error is StreamAborted (not a raw KeyboardInterrupt), the log says why, and the
+    emulator thread is gone."""
+    from snakecli.hardware.epos2 import objects as ob
+    from snakecli.hardware.epos2.drive import Epos2Drive
+
+    original = Epos2Drive.write_all
+
+    def write_all(self, writes):
+        if self.id == 10 and any(w.index == ob.MODES_OF_OPERATION for w in writes):
+            raise KeyboardInterrupt
+        original(self, writes)
+
+    monkeypatch.setattr(Epos2Drive, "write_all", write_all)
+    st, plan, err, f = stream(tmp_path, robot)
+    assert isinstance(err, StreamAborted) and "before the start" in str(err) and "quick stop" in str(err)
+    enabled_before = [n for n in range(1, 10)]
+    states = st.runner.inspect(lambda nodes: {n: nodes[n].state.name for n in nodes})
+    for n in enabled_before:
+        assert st.runner.nodes[n].stop_command_at is not None, f"node {n} was enabled and got no stop"
+    assert all(s != "OPERATION_ENABLED" for s in states.values()), states
+    assert all(not n.records_received for n in st.runner.nodes.values())
+    assert not st.runner._thread.is_alive()
+    msgs = [e["message"] for e in f.topic("/stream/events") if e["level"] == "error"]
+    assert any("Ctrl-C" in m for m in msgs) and any("quick stop sent to all axes" in m for m in msgs)
+    assert st.summary["result"].startswith("stopped: interrupted")
+
+
+def test_sdo_abort_during_configuration_stops_enabled_axes(tmp_path, robot, monkeypatch):
+    from canopen.sdo.exceptions import SdoAbortedError
+
+    from snakecli.hardware.epos2 import objects as ob
+    from snakecli.hardware.epos2.drive import Epos2Drive
+
+    original = Epos2Drive.write
+
+    def write(self, w):
+        if self.id == 20 and w.index == ob.IP_SUB_MODE:
+            raise self._fail("write -1 to", w.index, w.sub, SdoAbortedError(ob.ABORT_VALUE_RANGE))
+        original(self, w)
+
+    monkeypatch.setattr(Epos2Drive, "write", write)
+    st, plan, err, f = stream(tmp_path, robot)
+    assert isinstance(err, DriveFault) and err.node == 20 and "0x60C0" in str(err)
+    for n in range(1, 20):
+        assert st.runner.nodes[n].stop_command_at is not None, f"node {n} was enabled and got no stop"
+        assert st.runner.nodes[n].state.name != "OPERATION_ENABLED"
+
+
+def test_empty_bus_names_every_missing_node_after_one_timeout(tmp_path, robot):
+    """`--iface virtual` with nothing on it: nodes are asked all at once (36 × 0.3 s one by one
+    took 11 s before)."""
+    import time
+
+    t = time.monotonic()
+    st, plan, err, f = stream(tmp_path, robot, iface="virtual:snake-empty-test", sdo_timeout_s=0.3)
+    elapsed = time.monotonic() - t
+    assert isinstance(err, DriveFault) and "nodes 1, 2, 3" in str(err) and "36 did not answer" in str(err)
+    assert elapsed < 5.0, elapsed  # one time-out (+ plan checks), far from 36 of them
+    assert st.summary["result"].startswith("refused")

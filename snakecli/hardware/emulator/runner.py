@@ -113,6 +113,17 @@ class EmulatorRunner:
                     _, _, cob, data = heapq.heappop(self._out)
                     self.bus.send(can.Message(arbitration_id=cob, data=data, is_extended_id=False))
 
+    def bus_load(self, window_s: float) -> float:
+        """Modelled bus load over the last ``window_s`` (under the lock: the thread adds frames)."""
+        with self._lock:
+            now = self.now()
+            return self.clock.load(now - window_s, now)
+
+    def inspect_clock(self, fn):
+        """Run ``fn(clock)`` on the bus clock under the runner's lock."""
+        with self._lock:
+            return fn(self.clock)
+
     def inspect(self, fn):
         """Run ``fn(nodes)`` under the runner's lock (tests read node state safely)."""
         with self._lock:
