@@ -22,6 +22,7 @@ from typing import Callable
 
 import numpy as np
 from numpy.lib.stride_tricks import as_strided
+from scipy.linalg.blas import ddot as _ddot, dgemv as _dgemv, dsyrk as _dsyrk, idamax as _idamax
 from scipy.linalg.lapack import dposv as _dposv
 
 from snakecli.core.kinematics import Chain, velocity_jacobian
@@ -58,8 +59,12 @@ class DLSSolver:
     The hot loop of :meth:`solve` uses the scale identity
     S(J W Jᵀ)S + λI = S(J W Jᵀ + λS⁻²)S with S = diag(ℓ, ℓ, ℓ, 1, 1, 1), so that
     Δθ = W Jᵀ S (S J W Jᵀ S + λI)⁻¹ S e = W Jᵀ (J W Jᵀ + D)⁻¹ e,  D = diag(λ/ℓ², λ/ℓ², λ/ℓ², λ, λ, λ):
-    the same step as eq. (11) on the scaled task, with no scaling in the loop. The 6×6 system is
-    symmetric positive definite and solved by LAPACK ``dposv`` in place.
+    the same step as eq. (11) on the scaled task, with no scaling in the loop. Per iteration
+    (forward kinematics and Jacobian aside) it is 7 calls: the error e as one ``dgemv`` on the
+    chain's tip block (e is affine in it, see ``_K``) and two ``ddot``; A = (J√W)(J√W)ᵀ + D by one
+    ``dsyrk`` onto the preset damping; the SPD solve by ``dposv`` in place; θ += (J W)ᵀ y by one
+    ``dgemv`` with β = 1; the joint-limit test by ``idamax``. BLAS/LAPACK come from
+    ``scipy.linalg`` (f2py, positional arguments: ~0.1–0.4 µs a call, less than numpy's dispatch).
     """
 
     def __init__(self, geometry: Geometry, settings: IKSettings, *, limit: float | None = None):
@@ -79,27 +84,38 @@ class DLSSolver:
         # -- buffers of the hot loop -----------------------------------------------------------
         #: D = λ S⁻²: the damping of the unscaled 6×6 system
         self._damp = settings.damping / self._scale**2
-        #: e (6,): (rotation error; position error) of the current iterate, unscaled
-        self._e = np.empty(6)
-        self._e_rot, self._e_pos = self._e[0:3], self._e[3:6]
-        #: ½·R_target with rows in the cyclic order (y, z, x, y, z) and columns in the chain's
-        #: axis order (x, z, y): E5 = this @ chain.tip_axes is R_t Rᵀ / 2 with both indices cyclic
-        self._rt5 = np.empty((5, 3))
-        #: E5 (5, 5) and its two off-diagonals: vee(R_t Rᵀ − R R_tᵀ)/2 = diag₋₁(E5) − diag₊₁(E5)
-        self._E5 = np.empty((5, 5))
-        self._E_lo = as_strided(self._E5.reshape(-1)[5:], shape=(3,), strides=(6 * 8,))
-        self._E_hi = as_strided(self._E5.reshape(-1)[1:], shape=(3,), strides=(6 * 8,))
-        #: D times the current damping factor (see the schedule in :meth:`solve`)
-        self._dampk = self._damp.copy()
+        #: The error e (6,) = (rotation error; position error) is affine in the chain's tip block
+        #: (``Chain.tip_block``, holding R and the tip position): e = K·tip_block + (0; p_target),
+        #: since vee((R_t Rᵀ − R R_tᵀ)/2) = ½ Σⱼ R[:, j] × R_t[:, j] is linear in R for a fixed
+        #: R_t. K (6, len(tip_block)), Fortran order for dgemv, is filled once per solve: rows 3:6
+        #: pick −tip (constant), rows 0:3 get ½ ε_cia R_t[a, j] at the entry of R[i, j].
+        chain = self.chain
+        nb, ns, rows = chain.tip_block.shape[0], chain.tip_block_stride, chain.tip_block_rows
+        self._K = np.zeros((6, nb), order="F")
+        for i in range(3):
+            self._K[3 + i, rows["position"] + i * ns] = -1.0
+        #: view K_rot[c, i, r] = K[c, r + i·ns] (r: every row of the tip block)
+        nrow = nb - 2 * ns
+        self._K_rot = as_strided(self._K, shape=(3, 3, nrow), strides=(8, ns * 6 * 8, 6 * 8))
+        assert np.shares_memory(self._K_rot, self._K)
+        #: vec(R_target) → K_rot in one dot per solve (see :func:`_rotation_error_map`)
+        self._rot_err = _rotation_error_map([rows[a] for a in "xyz"], nrow)
+        #: (0; p_target): the constant of e (β = 1 operand of dgemv, not overwritten)
+        self._e0 = np.zeros(6)
         #: the last accepted iterate (undone to when a step overshoots)
         self._theta_prev = np.empty(n2)
-        #: J W (6, 2n), A = J W Jᵀ + D (6, 6) and its diagonal, Δθ (2n,)
-        self._JW = np.empty((6, n2))
-        self._A = np.empty((6, 6))
-        self._A_diag = as_strided(self._A.reshape(-1), shape=(6,), strides=(7 * 8,))
-        self._dtheta = np.empty(n2)
-        #: |θ| (2n,): the joint-limit test after each step
-        self._abs_theta = np.empty(n2)
+        #: J √W (6, 2n), Fortran order: the operand of dsyrk (√W per solve, below)
+        self._Jsw = np.empty((6, n2), order="F")
+        #: √W (2n,) of the current solve (recomputed when a joint is frozen)
+        self._sqrt_w = np.empty(n2)
+        #: D·(damping factor) as a 6×6 (diagonal; dsyrk reads its lower triangle as C, β = 1, and
+        #: returns a fresh A = J W Jᵀ + D, so this preset survives the in-place Cholesky); Fortran
+        #: order, and its diagonal view to rescale when the factor changes
+        self._Dk = np.zeros((6, 6), order="F")
+        self._Dk_diag = as_strided(self._Dk.reshape(-1, order="F"), shape=(6,), strides=(7 * 8,))
+        #: J W = (J √W) √W (6, 2n), Fortran order: the operand of the step's dgemv
+        self._JW = np.empty((6, n2), order="F")
+        assert np.shares_memory(self._Dk_diag, self._Dk)
 
     # -- one step -----------------------------------------------------------------------------
     def step(self, theta: np.ndarray, e: np.ndarray, J: np.ndarray, w: np.ndarray, damping: float = 1.0) -> np.ndarray:
@@ -149,14 +165,14 @@ class DLSSolver:
         tr2 = s.orientation_tolerance ** 2
         # per-solve constants and locals of the hot loop (attribute look-ups cost ~30 ns each)
         chain = self.chain
-        update, update_jac, J, tip, axes = chain.update_fk, chain.update_jac, chain.J, chain.tip, chain.tip_axes
-        rt5 = self._rt5
-        np.multiply(np.asarray(R_target, dtype=float).take(_RT5_IDX), 0.5, out=rt5)
-        p_t = np.asarray(p_target, dtype=float)
-        e, e_rot, e_pos = self._e, self._e_rot, self._e_pos
-        E5, E_lo, E_hi = self._E5, self._E_lo, self._E_hi
-        JW, A, A_diag, damp, dth = self._JW, self._A, self._A_diag, self._dampk, self._dtheta
-        damp[:] = self._damp
+        update, update_jac, J = chain.update_fk, chain.update_jac, chain.J
+        # e = K·tip_block + e0 for this target (see __init__)
+        K, e0, block = self._K, self._e0, chain.tip_block
+        np.copyto(self._K_rot, np.dot(np.asarray(R_target, dtype=float).reshape(9), self._rot_err).reshape(self._K_rot.shape))
+        e0[3:] = p_target
+        Jsw, sw, JW, Dk, Dk_diag = self._Jsw, self._sqrt_w, self._JW, self._Dk, self._Dk_diag
+        np.sqrt(w, out=sw)
+        np.copyto(Dk_diag, self._damp)
         ell2 = s.orientation_scale ** 2
         theta_prev = self._theta_prev
         theta_prev[:] = theta
@@ -165,51 +181,49 @@ class DLSSolver:
         # component) DLS only creeps, so the damping factor is lowered Levenberg–Marquardt
         # style; a step that raises the scaled error ‖e‖² is undone and damped more.
         factor, prev_cost = 1.0, math.inf
-        At = A.T  # A is symmetric: its transpose is the Fortran-ordered view LAPACK takes as is
-        dot, subtract, multiply, add, absolute = np.dot, np.subtract, np.multiply, np.add, np.absolute
-        abs_th = self._abs_theta
-        def residual() -> tuple[float, float]:
-            """Forward kinematics at θ; e ← (rotation error; position error); squared norms."""
-            update(theta)
-            subtract(p_t, tip, out=e_pos)
-            dot(rt5, axes, out=E5)
-            subtract(E_lo, E_hi, out=e_rot)
-            return e_pos.dot(e_pos), e_rot.dot(e_rot)
+        multiply, copyto, damp0, max_it = np.multiply, np.copyto, self._damp, s.max_iterations
+        ddot, dsyrk, dgemv, idamax, dposv = _ddot, _dsyrk, _dgemv, _idamax, _dposv
 
         ep2 = er2 = np.inf
-        for it in range(s.max_iterations + 1):
-            ep2, er2 = residual()
+        for it in range(max_it + 1):
+            # the residual at θ: forward kinematics, e = K·tip_block + e0 (a fresh (6,)), and the
+            # squared norms of its position part e[3:6] and rotation part e[0:3]
+            update(theta)
+            e = dgemv(1.0, K, block, 1.0, e0)
+            ep2, er2 = ddot(e, e, 3, 3, 1, 3), ddot(e, e, 3)
             if ep2 <= tp2 and er2 <= tr2:
                 return theta, IKStats(it, math.sqrt(ep2), math.sqrt(er2))
-            if it == s.max_iterations:
+            if it == max_it:
                 break
             cost = ep2 + ell2 * er2
             if cost > prev_cost:  # overshoot: back to the last iterate, damp more
-                theta[:] = theta_prev
+                copyto(theta, theta_prev)
                 factor = min(factor * 10.0, 1e6)
-                multiply(self._damp, factor, out=damp)
-                ep2, er2 = residual()
+                multiply(damp0, factor, Dk_diag)
+                update(theta)  # the residual again, as above
+                e = dgemv(1.0, K, block, 1.0, e0)
+                ep2, er2 = ddot(e, e, 3, 3, 1, 3), ddot(e, e, 3)
             else:
                 if cost > 0.25 * prev_cost and factor > 1e-15:  # slow progress: damp less
                     factor *= 1e-3
-                    multiply(self._damp, factor, out=damp)
+                    multiply(damp0, factor, Dk_diag)
                 prev_cost = cost
-                theta_prev[:] = theta
+                copyto(theta_prev, theta)
             update_jac()  # J's ṗ rows: only needed (and only computed) when a step is taken
-            multiply(J, w, out=JW)
-            dot(JW, J.T, out=A)
-            add(A_diag, damp, out=A_diag)
-            _dposv(At, e, 0, 1, 1)  # e ← (J W Jᵀ + D)⁻¹ e
-            dot(e, JW, out=dth)
-            add(theta, dth, out=theta)
-            absolute(theta, out=abs_th)
-            if abs_th.max() > lim:  # some joint passed its limit: clamp and freeze it
-                over = abs_th > lim
+            # the step Δθ = W Jᵀ (J W Jᵀ + D)⁻¹ e = (J W)ᵀ y, 5 calls (f2py arguments are
+            # positional: a keyword costs ~0.2 µs, as much as the tiny BLAS call itself)
+            multiply(J, sw, Jsw)                     # J√W (the strided J → a Fortran buffer)
+            A = dsyrk(1.0, Jsw, 1.0, Dk, 0, 1)       # β=1, C=Dk, trans=0, lower=1: fresh A = J W Jᵀ + D
+            dposv(A, e, 1, 1, 1)                     # lower, overwrite A and e: e ← y = A⁻¹ e
+            multiply(Jsw, sw, JW)                    # J W (contiguous operands: the fast ufunc path)
+            dgemv(1.0, JW, e, 1.0, theta, 0, 1, 0, 1, 1, 1)  # β=1, trans=1, overwrite_y: θ += (J W)ᵀ y
+            if abs(theta[idamax(theta)]) > lim:  # some joint passed its limit: clamp and freeze it
+                over = np.abs(theta) > lim
                 np.clip(theta, -lim, lim, out=theta)
                 frozen = over if frozen is None else (frozen | over)
                 w = np.where(frozen, 1e-9 * self.base_w, w)
+                np.sqrt(w, out=sw)
                 self.last_weights = w
-        er2 = float(e_rot.dot(e_rot))
         ep = math.sqrt(ep2)
         er = math.sqrt(er2)
         # Not at the target tolerance after max_iterations: near singular poses convergence is
@@ -264,8 +278,19 @@ class DLSSolver:
                                      np.asarray(v, dtype=float)[None], w)[0]
 
 
-#: R_target rows → cyclic order (y, z, x, y, z); chain axis order (x, z, y) → R columns
-_CYC = np.array([1, 2, 0, 1, 2])
-_XZY = np.array([0, 2, 1])
-#: flat (C-order) indices of R_target giving rt5[a, b] = R_target[_CYC[a], _XZY[b]] in one take
-_RT5_IDX = 3 * _CYC[:, None] + _XZY[None, :]
+def _rotation_error_map(axis_rows: list[int], nrow: int) -> np.ndarray:
+    """M (9, 9·nrow): K_rot[c, i, r] = (vec(R_t) · M)[(3c + i)·nrow + r] (see DLSSolver.__init__).
+
+    ``axis_rows[j]``: the tip block row of the tip's axis j (column j of R). The coefficient of
+    R[i, j] in the rotation error's component c is ½ Σₐ ε_cia R_t[a, j].
+    """
+    eps = np.zeros((3, 3, 3))
+    eps[0, 1, 2] = eps[1, 2, 0] = eps[2, 0, 1] = 1.0
+    eps[0, 2, 1] = eps[2, 1, 0] = eps[1, 0, 2] = -1.0
+    M = np.zeros((3, 3, 3, 3, nrow))  # [a, j, c, i, r]
+    for a in range(3):
+        for j in range(3):
+            for c in range(3):
+                for i in range(3):
+                    M[a, j, c, i, axis_rows[j]] = 0.5 * eps[c, i, a]
+    return M.reshape(9, 9 * nrow)

@@ -8,8 +8,8 @@ A script, not a test (pytest collects ``test_*.py`` only, and nothing here asser
 Prints medians over repeats of
   * µs per ``Chain.fk_jac`` (forward kinematics + J_h), and the plain batched reference functions
     ``forward_kinematics`` + ``velocity_jacobian`` on one configuration, measured in the same process;
-  * µs per DLS iteration: the marginal cost (slope of solve time over the iteration count, solves
-    forced to run a fixed number of iterations) and the amortised cost inside the T = 10 ms plan;
+  * µs per DLS iteration: one plain (accepted) iteration, as the slope of solve time over the number
+    of accepted steps, the per-solve overhead (the intercept), and a converging solve;
   * whole-plan time of ``plan_two_level`` for ``paths/square.csv`` at T = 150 ms and T = 10 ms
     (wall and process CPU time), and the time ``write_plan`` takes to write the trial file.
 
@@ -110,58 +110,67 @@ def main() -> None:
     print(f"  forward_kinematics + velocity_jacobian (ref) {ref_med:8.2f} µs  (min {ref_min:.2f})   ratio {ref_med / fk_med:.1f}×")
 
     # -- DLS iteration ----------------------------------------------------------------------
-    # Targets a small step away from random configurations; tolerance 0 forces every solve to run
-    # exactly max_iterations iterations (then Unreachable): the slope between two counts is the
-    # cost of one iteration (fk_jac + error + weighted step + update), free of per-solve overhead.
+    # One plain iteration = the loop body of DLSSolver.solve when a step is accepted: forward
+    # kinematics + Jacobian + error + weighted DLS step + update. Measured on the solver itself:
+    # solves with tolerance 0 and max_iterations = k run exactly k steps, on targets (0.03 rad
+    # away) checked, untimed, to take all k_hi steps without a rejection (no Levenberg–Marquardt
+    # undo, one forward kinematics per iteration) and without a joint-limit clamp. A huge
+    # acceptance tolerance makes them return normally (no Unreachable diagnosis). The slope of
+    # solve time over k is one iteration; the intercept is the per-solve overhead (weights,
+    # setup, the final error evaluation, the return).
+    lo_it, hi_it = 1, 6
+    plain_ik = replace(robot.ik, position_tolerance=0.0, orientation_tolerance=0.0, accept_tolerance=1e9)
+
+    def plain_targets(k: int, count: int) -> list:
+        solver = DLSSolver(g, replace(plain_ik, max_iterations=k))
+        fk, seen = solver.chain.update_fk, [0, 0.0]
+
+        def counted(th, fk=fk, seen=seen):
+            seen[0] += 1
+            seen[1] = max(seen[1], float(np.abs(th).max()))
+            fk(th)
+
+        solver.chain.update_fk = counted
+        out = []
+        for th in thetas:
+            th = 0.5 * th
+            R, p, _J = chain.fk_jac(th + rng.normal(0.0, 0.03, g.dof))
+            seen[:] = [0, 0.0]
+            solver.reset(th)
+            solver.solve(th, p.copy(), R.copy())
+            if seen[0] == k + 1 and seen[1] < g.joint_limit:  # k accepted steps + final check
+                out.append((th, p.copy(), R.copy()))
+                if len(out) == count:
+                    break
+        return out
+
+    plain = plain_targets(hi_it, 200)
+
+    def plain_solve_us(iters: int) -> tuple[float, float]:
+        solver = DLSSolver(g, replace(plain_ik, max_iterations=iters))
+
+        def one(tgt):
+            solver.reset(tgt[0])
+            solver.solve(tgt[0], tgt[1], tgt[2])
+
+        return _per_call_us(one, plain, rep)
+
+    # interleave the two counts so that machine load affects both alike
+    lo_runs, hi_runs = [], []
+    for _ in range(3):
+        lo_runs.append(plain_solve_us(lo_it))
+        hi_runs.append(plain_solve_us(hi_it))
+    t_lo = statistics.median(r[0] for r in lo_runs)
+    t_hi = statistics.median(r[0] for r in hi_runs)
+    dls_iter = (t_hi - t_lo) / (hi_it - lo_it)
+    dls_iter_min = (min(r[1] for r in hi_runs) - min(r[1] for r in lo_runs)) / (hi_it - lo_it)
+    dls_overhead = t_lo - lo_it * dls_iter
+
+    # the real thing: converge from a nearby start with the profile's tolerances
     targets = []
     for th in thetas[:200]:
         R, p, _J = chain.fk_jac(th + rng.normal(0.0, 0.01, g.dof))
         targets.append((th, p.copy(), R.copy()))
-
-    def solve_time(iters: int) -> float:
-        ik = replace(robot.ik, position_tolerance=0.0, orientation_tolerance=0.0, max_iterations=iters)
-        solver = DLSSolver(g, ik)
-
-        def one(tgt):
-            solver.reset(tgt[0])
-            try:
-                solver.solve(tgt[0], tgt[1], tgt[2])
-            except Unreachable:
-                pass
-
-        return _per_call_us(one, targets, rep)[0]
-
-    lo_it, hi_it = 5, 45
-    t_lo, t_hi = solve_time(lo_it), solve_time(hi_it)
-    dls_marginal = (t_hi - t_lo) / (hi_it - lo_it)
-
-    def fk_per_iteration() -> float:
-        """Chain evaluations per iteration in the slope above (untimed, counted): with tolerance 0
-        the error soon sits at rounding level and about every other step is rejected and undone
-        (one extra forward kinematics), so the slope is not one plain iteration."""
-        counts = []
-        for iters in (lo_it, hi_it):
-            solver = DLSSolver(g, replace(robot.ik, position_tolerance=0.0, orientation_tolerance=0.0,
-                                          max_iterations=iters))
-            fk, n = solver.chain.update_fk, [0]
-
-            def counted(th, fk=fk, n=n):
-                n[0] += 1
-                fk(th)
-
-            solver.chain.update_fk = counted
-            for tgt in targets:
-                solver.reset(tgt[0])
-                try:
-                    solver.solve(tgt[0], tgt[1], tgt[2])
-                except Unreachable:
-                    pass
-            counts.append(n[0] / len(targets))
-        return (counts[1] - counts[0]) / (hi_it - lo_it)
-
-    fk_per_it = fk_per_iteration()
-
-    # the real thing: converge from a nearby start with the profile's tolerances
     solver = DLSSolver(g, robot.ik)
     n_it = [0]
 
@@ -174,9 +183,11 @@ def main() -> None:
     n_it[0] = 0
     conv_med, _ = _per_call_us(converge, targets, rep)
     mean_it = n_it[0] / (rep * len(targets))
-    print("\n== DLS iteration (fk_jac + error + weighted step + update)")
-    print(f"  marginal, slope {lo_it}→{hi_it} iterations        {dls_marginal:8.2f} µs   target ≤ 15  "
-          f"({fk_per_it:.2f} forward kinematics per iteration: rejected steps are re-evaluated)")
+    print("\n== DLS iteration (fk + Jacobian + error + weighted step + update; accepted steps only)")
+    print(f"  one iteration, slope {lo_it}→{hi_it} accepted steps   {dls_iter:8.2f} µs  (min {dls_iter_min:.2f})   target ≤ 15"
+          f"   [{len(plain)} targets]")
+    print(f"  per-solve overhead (intercept)            {dls_overhead:8.2f} µs   "
+          f"(solve of k steps ≈ {dls_overhead:.1f} + k·{dls_iter:.1f} µs; {lo_it} step {t_lo:.2f}, {hi_it} steps {t_hi:.2f})")
     print(f"  converging solve, 0.01 rad away           {conv_med:8.2f} µs per solve, {mean_it:.2f} iterations, "
           f"{conv_med / max(mean_it, 1e-9):.2f} µs per iteration incl. per-solve overhead")
 

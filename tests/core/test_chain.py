@@ -9,7 +9,9 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 from scipy.linalg import expm
 
-from snakecli.core.ik import DLSSolver
+from dataclasses import replace
+
+from snakecli.core.ik import DLSSolver, rotation_error
 from snakecli.core.kinematics import (Chain, forward_kinematics, joint_twists, spatial_jacobian, twist_matrix,
                                       velocity_jacobian, velocity_jacobian_from_spatial)
 from snakecli.core.model import Geometry, IKSettings
@@ -105,3 +107,58 @@ def test_split_update_matches_fk_jac():
     np.testing.assert_allclose(chain.J, velocity_jacobian(b, GEOM), atol=1e-9)
     chain.update(a)
     assert not np.allclose(R, chain.rotation())  # R did not alias the buffers
+
+
+def test_tip_axes_and_tip_block():
+    """tip_axes (rows x, z, y; cyclic columns) and the flat tip block hold the tip frame."""
+    chain = Chain(GEOM)
+    th = np.random.default_rng(11).uniform(-LIM, LIM, GEOM.dof)
+    R, p, _J = chain.fk_jac(th)
+    np.testing.assert_array_equal(chain.tip_axes[:, 2:5], R.T[[0, 2, 1]])
+    np.testing.assert_array_equal(chain.tip_axes[:, 0:2], chain.tip_axes[:, 3:5])
+    ns, rows = chain.tip_block_stride, chain.tip_block_rows
+    blk = chain.tip_block
+    for i in range(3):
+        assert blk[rows["position"] + i * ns] == p[i]
+        for j, a in enumerate("xyz"):
+            assert blk[rows[a] + i * ns] == R[i, j]
+
+
+def test_dls_error_map_equals_rotation_and_position_error():
+    """The solver's affine error e = K·tip_block + (0; p_t) is (rotation_error; p_t − p)."""
+    solver = DLSSolver(GEOM, IKSettings())
+    rng = np.random.default_rng(5)
+    Rt, pt = (x.copy() for x in solver.chain.fk_jac(rng.uniform(-LIM, LIM, GEOM.dof))[:2])
+    # one iteration on an unreachable tolerance fills K for this target; then evaluate e anywhere
+    ik = replace(IKSettings(), position_tolerance=0.0, orientation_tolerance=0.0, max_iterations=0,
+                 accept_tolerance=1e9)
+    solver = DLSSolver(GEOM, ik)
+    solver.solve(np.zeros(GEOM.dof), pt, Rt)
+    for th in rng.uniform(-LIM, LIM, (5, GEOM.dof)):
+        R, p, _J = solver.chain.fk_jac(th)
+        e = solver._K @ solver.chain.tip_block + solver._e0
+        np.testing.assert_allclose(e[0:3], rotation_error(Rt, R), atol=1e-14)
+        np.testing.assert_allclose(e[3:6], pt - p, atol=1e-12)
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_one_dls_iteration_is_the_reference_step(seed):
+    """One iteration of the fast loop = θ + eq. (11) on the scaled task, from the reference functions."""
+    rng = np.random.default_rng(seed)
+    th0 = rng.uniform(-0.5 * LIM, 0.5 * LIM, GEOM.dof)
+    T = forward_kinematics(th0 + rng.normal(0.0, 0.02, GEOM.dof), GEOM)
+    ik = replace(IKSettings(), position_tolerance=0.0, orientation_tolerance=0.0, max_iterations=1,
+                 accept_tolerance=1e9)
+    solver = DLSSolver(GEOM, ik)
+    solver.reset(th0)
+    th1, stats = solver.solve(th0, T[:3, 3], T[:3, :3])
+    assert stats.iterations == 1
+    ref = DLSSolver(GEOM, ik)
+    ref.reset(th0)
+    w = ref.weights(th0)
+    np.testing.assert_array_equal(solver.last_weights, w)
+    T0 = forward_kinematics(th0, GEOM)
+    S = np.array([ik.orientation_scale] * 3 + [1.0] * 3)
+    e = np.concatenate([rotation_error(T[:3, :3], T0[:3, :3]), T[:3, 3] - T0[:3, 3]])
+    J = velocity_jacobian(th0, GEOM)
+    np.testing.assert_allclose(th1, th0 + ref.step(th0, S * e, S[:, None] * J, w), rtol=1e-9, atol=1e-13)
