@@ -81,7 +81,7 @@ def read_path(path: str | Path) -> tuple[PathSpec, str]:
     """Read a path CSV file; returns the spec and the exact text (attached to trials)."""
     p = Path(path)
     try:
-        text = p.read_text(encoding="utf-8")
+        text = p.read_bytes().decode("utf-8")  # the exact bytes (no newline translation): attached to trials
     except FileNotFoundError:
         raise PathError(f"{p}: no such file") from None
     except (OSError, UnicodeDecodeError) as exc:

@@ -246,7 +246,7 @@ def load_profile(name_or_path: str | None = None) -> Profile:
     """Load a profile by path or bundled name (default ``snake24``)."""
     p = resolve_profile_path(name_or_path)
     try:
-        text = p.read_text(encoding="utf-8")
+        text = p.read_bytes().decode("utf-8")  # the exact bytes (no newline translation): attached to trials
     except (OSError, UnicodeDecodeError) as exc:
         raise ProfileError(f"{p}: cannot read: {exc}") from None
     return parse_profile(text, source=str(p))

@@ -6,6 +6,7 @@ The contract is TRIAL_FORMAT.md: four ``/plan/*`` topics on one ``t`` grid, ``/p
 
 from __future__ import annotations
 
+import hashlib
 import json
 from dataclasses import dataclass
 from pathlib import Path
@@ -44,6 +45,8 @@ def write_plan(plan: Plan, profile: Profile, path_text: str, path_name: str, out
         "lead_in": "true" if plan.lead_in else "false",
         "waypoints": json.dumps(np.asarray(plan.waypoints).tolist()),
         "info": json.dumps(plan.info),
+        # derived from the path file: the hash of its exact bytes (also attached as path.csv)
+        "source_sha256": hashlib.sha256(path_text.encode()).hexdigest(),
     }
     if "tolerance_mm" in plan.info:
         meta["tolerance_mm"] = repr(float(plan.info["tolerance_mm"]))

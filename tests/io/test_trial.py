@@ -125,3 +125,20 @@ def test_output_folder_must_exist_and_file_gets_normal_mode(tmp_path, profile, w
     mask = os.umask(0)
     os.umask(mask)
     assert stat.S_IMODE(out.stat().st_mode) == 0o666 & ~mask
+
+
+def test_crlf_path_is_attached_byte_for_byte_and_hashed(tmp_path, profile):
+    import hashlib
+
+    from snakecli.io.paths import read_path
+
+    raw = b"# crlf\r\nx,y,z\r\n10,0,1230\r\n20,0,1230\r\n"
+    p = tmp_path / "crlf.csv"
+    p.write_bytes(raw)
+    spec, text = read_path(p)
+    assert len(spec.points) == 2
+    plan = plan_two_level(profile.robot, spec)
+    out = write_plan(plan, profile, text, str(p), tmp_path / "c.mcap", tf=False)
+    lp = read_plan(out)
+    assert lp.path_text.encode() == raw
+    assert lp.metadata["source_sha256"] == hashlib.sha256(raw).hexdigest()
