@@ -408,6 +408,16 @@ def path_plane_normal(points: np.ndarray, *, rel_tol: float = 1e-9) -> np.ndarra
     return nrm / np.linalg.norm(nrm)
 
 
+def desired_polyline(plan: Plan) -> np.ndarray:
+    """The desired path as a polyline (P, 3) mm: the plan's waypoints, with a curved lead-in
+    (``info["lead_in_path_mm"]``, :mod:`snakecli.core.lead_in`) in place of its chord."""
+    wp = np.asarray(plan.waypoints, dtype=float)
+    lead = plan.info.get("lead_in_path_mm") if plan.lead_in else None
+    if lead is None:
+        return wp
+    return np.vstack([np.asarray(lead, dtype=float), wp[2:]])
+
+
 def _via_errors(tip: np.ndarray, segment: np.ndarray, t: np.ndarray, waypoints: np.ndarray, t_rec: np.ndarray,
                 rec_segment: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Errors at the via points waypoints[j], j ≥ 1.
@@ -476,7 +486,7 @@ def simulate(plan: Plan, robot: Robot, *, rate: float = 1e-3, quantise: bool = T
     wp = np.asarray(plan.waypoints, dtype=float)
     if wp.ndim != 2 or wp.shape[0] < 2:
         raise TrialFormatError("the plan has no desired path (metadata waypoints)")
-    cp = point_to_polyline(tip, wp)
+    cp = point_to_polyline(tip, desired_polyline(plan))
     evec = tip - cp.point
     path_pts = wp[1:] if plan.lead_in else wp
     normal = path_plane_normal(path_pts)

@@ -3,7 +3,8 @@
 Upper level: each path segment gets a time-optimal rest-to-rest double-S profile under v_max,
 a_max, j_max (:mod:`snakecli.core.trajectory`), stretched by less than one control period so
 its duration is a whole number of periods — every vertex then lands exactly on a sample — and
-sampled from the closed form. A lead-in segment joins the start pose's tip to the first point.
+sampled from the closed form. A lead-in segment joins the start pose's tip to the first point
+(a curve leaving a singular start pose tangent to the directions the tip can move in there).
 Lower level: per sample, DLS IK from the previous sample to a tight tolerance (tip on the planned
 point ≪ 1 µm in the model, orientation held or interpolated), joint velocities from the
 velocity-level inverse, then cables, CLCS and motor PVT (:mod:`snakecli.core.lower_level`).
@@ -17,7 +18,8 @@ from typing import Callable
 import numpy as np
 
 from snakecli.core.ik import DLSSolver
-from snakecli.core.kinematics import forward_kinematics
+from snakecli.core.kinematics import forward_kinematics, velocity_jacobian
+from snakecli.core.lead_in import LeadInCurve
 from snakecli.core.lower_level import build_plan
 from snakecli.core.model import Robot
 from snakecli.core.path import PathSpec
@@ -30,6 +32,8 @@ Progress = Callable[[int, int], None]
 
 #: c of the IK start guess θₖ₋₁ + c·(θₖ₋₁ − θₖ₋₂) in :func:`plan_two_level` (0 = previous sample)
 _EXTRAPOLATION = 0.8
+#: points of the curved lead-in's polyline stored in the plan (for contour errors)
+LEAD_IN_PATH_POINTS = 1001
 
 
 @dataclass(frozen=True)
@@ -54,6 +58,7 @@ class TaskSamples:
     grid_durations: np.ndarray
     profiles: tuple[DoubleS, ...]
     point_index: np.ndarray  # (S,) index into the path's points of each segment's end
+    lead_in_path: np.ndarray | None = None  # (P, 3) the curved lead-in as a polyline, if curved
 
 
 def start_pose(robot: Robot) -> tuple[np.ndarray, np.ndarray]:
@@ -91,6 +96,12 @@ def sample_task(robot: Robot, path: PathSpec) -> TaskSamples:
     else:
         wp, wr = pts, rots
         point_index = np.arange(1, len(pts))
+    # leaving a singular start pose (the straight home pose), the lead-in curves away from it
+    # tangent to the directions the tip can move in (:mod:`snakecli.core.lead_in`)
+    lead_curve = None
+    if lead_in and np.linalg.norm(wp[1] - wp[0]) > 1e-9:
+        Jp = velocity_jacobian(robot.start_theta, robot.geometry)[3:]
+        lead_curve = LeadInCurve.for_start(wp[0], wp[1], Jp)
     ts, ps, vs, accs, Rs, ws, segs = [np.zeros(1)], [wp[:1]], [np.zeros((1, 3))], [np.zeros((1, 3))], [wr[:1]], [np.zeros((1, 3))], [np.zeros(1, dtype=int)]
     t0 = 0.0
     profiles, durs, gdurs = [], [], []
@@ -103,7 +114,12 @@ def sample_task(robot: Robot, path: PathSpec) -> TaskSamples:
             u = np.zeros(3)
         else:
             h_eff, u = h, d / h
-        prof = DoubleS.plan(h_eff, lim.v_max, lim.a_max, lim.j_max)
+        curve = lead_curve if (k == 0 and lead_in) else None
+        if curve is not None:
+            h_eff = curve.length
+            prof = DoubleS.plan(h_eff, *curve.safe_limits(lim.v_max, lim.a_max, lim.j_max))
+        else:
+            prof = DoubleS.plan(h_eff, lim.v_max, lim.a_max, lim.j_max)
         m = grid_duration(prof.duration, T)
         sprof = prof.scaled(m * T)
         profiles.append(sprof)
@@ -114,16 +130,28 @@ def sample_task(robot: Robot, path: PathSpec) -> TaskSamples:
         frac = s / h_eff
         dfrac = v / h_eff
         ts.append(t0 + tl)
-        ps.append(wp[k] + np.outer(s, u))  # u = 0 on an orientation-only segment
+        if curve is not None:
+            pos, vel, acc = curve.evaluate(s, v, a)
+            ps.append(pos)
+            vs.append(vel)
+            accs.append(acc)
+        else:
+            ps.append(wp[k] + np.outer(s, u))  # u = 0 on an orientation-only segment
+            vs.append(np.outer(v, u))
+            accs.append(np.outer(a, u))
         ps[-1][-1] = wp[k + 1]  # the vertex exactly
-        vs.append(np.outer(v, u))
-        accs.append(np.outer(a, u))
         Rs.append(np.stack([_rotvec_matrix(rel * f) @ wr[k] for f in frac]) if np.linalg.norm(rel) > 1e-12
                   else np.repeat(wr[k][None], m, 0))
         ws.append(np.outer(dfrac, rel))
         segs.append(np.full(m, k))
         t0 += m * T
+    lead_path = None
+    if lead_curve is not None:
+        sg = np.linspace(0.0, lead_curve.length, LEAD_IN_PATH_POINTS)
+        lead_path = lead_curve.evaluate(sg, np.zeros_like(sg), np.zeros_like(sg))[0]
+        lead_path[-1] = wp[1]
     return TaskSamples(
+        lead_in_path=lead_path,
         t=np.round(np.concatenate(ts) / T) * T,
         position=np.vstack(ps), velocity=np.vstack(vs), acceleration=np.vstack(accs),
         rotation=np.concatenate(Rs), omega=np.vstack(ws), segment=np.concatenate(segs), waypoints=wp,
@@ -195,6 +223,10 @@ def plan_two_level(robot: Robot, path: PathSpec, *, progress: Progress | None = 
         "ik_iterations_mean": float(iters.mean()),
         "ik_iterations_max": int(iters.max()),
     }
+    if task.lead_in_path is not None:
+        # the desired lead-in is a curve, not the chord waypoints[0] → waypoints[1]: contour errors
+        # (simulate) measure the lead-in against this polyline
+        info["lead_in_path_mm"] = np.round(task.lead_in_path, 6).tolist()
     return build_plan(
         robot, method="two-level", t=task.t, position=task.position, velocity=task.velocity,
         acceleration=task.acceleration, orientation=quat_from_matrix(task.rotation), segment=task.segment,
