@@ -53,6 +53,7 @@ class BusBudget:
         feedback_every: TPDO feedback on every n-th SYNC (transmission type n).
         heartbeat_s: drives' heartbeat period, s (0 = off).
         budget: allowed mean bus load (0..1).
+        host_heartbeat_s: the host's heartbeat period (the drives watch it), s (0 = off).
     """
 
     bitrate: int
@@ -62,6 +63,7 @@ class BusBudget:
     feedback_every: int
     heartbeat_s: float
     budget: float
+    host_heartbeat_s: float = 0.0
 
     @property
     def records_load(self) -> float:
@@ -79,7 +81,10 @@ class BusBudget:
 
     @property
     def heartbeat_load(self) -> float:
-        return 0.0 if self.heartbeat_s <= 0 else self.nodes * frame_bits(1) / self.heartbeat_s / self.bitrate
+        """Heartbeats (1-byte frames): every drive's, and the host's."""
+        drives = 0.0 if self.heartbeat_s <= 0 else self.nodes * frame_bits(1) / self.heartbeat_s
+        host = 0.0 if self.host_heartbeat_s <= 0 else frame_bits(1) / self.host_heartbeat_s
+        return (drives + host) / self.bitrate
 
     @property
     def load(self) -> float:
@@ -104,7 +109,8 @@ class BusBudget:
             "bitrate": self.bitrate, "segment_ms": round(self.segment_s * 1000, 3),
             "sync_period_ms": round(self.sync_period_s * 1000, 3), "feedback_every": self.feedback_every,
             "load": round(self.load, 4), "records_load": round(self.records_load, 4),
-            "feedback_load": round(self.feedback_load, 4), "budget": self.budget,
+            "feedback_load": round(self.feedback_load, 4), "heartbeat_load": round(self.heartbeat_load, 5),
+            "host_heartbeat_ms": round(self.host_heartbeat_s * 1000, 3), "budget": self.budget,
         }
 
 
@@ -118,24 +124,27 @@ def sync_period_for(segment_s: float) -> float:
 
 
 def plan_budget(*, bitrate: int, nodes: int, segment_s: float, heartbeat_s: float, budget: float = 0.6,
-                max_feedback_period_s: float = 0.1) -> BusBudget:
+                max_feedback_period_s: float = 0.1, host_heartbeat_s: float | None = None) -> BusBudget:
     """Choose SYNC period and feedback decimation so the mean load fits ``budget``.
+
+    ``host_heartbeat_s``: the host's heartbeat period (default: the drives' ``heartbeat_s``).
 
     Feedback as often as the budget allows (every SYNC if it fits), but at least every
     ``max_feedback_period_s``. The result may still exceed the budget (check ``.within``).
 
     >>> b = plan_budget(bitrate=1_000_000, nodes=36, segment_s=0.02, heartbeat_s=0.1)
     >>> b.feedback_every, round(b.load, 3)
-    (1, 0.512)
+    (1, 0.513)
     >>> b = plan_budget(bitrate=1_000_000, nodes=36, segment_s=0.01, heartbeat_s=0.1)
     >>> b.feedback_every, round(b.load, 3), b.within
-    (6, 0.596, True)
+    (6, 0.597, True)
     """
     sync = sync_period_for(segment_s)
+    host_hb = heartbeat_s if host_heartbeat_s is None else host_heartbeat_s
     max_every = max(1, min(240, int(math.floor(max_feedback_period_s / sync + 1e-9))))
     best = None
     for every in range(1, max_every + 1):
-        best = BusBudget(bitrate, nodes, segment_s, sync, every, heartbeat_s, budget)
+        best = BusBudget(bitrate, nodes, segment_s, sync, every, heartbeat_s, budget, host_hb)
         if best.within:
             return best
     assert best is not None

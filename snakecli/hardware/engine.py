@@ -14,6 +14,11 @@ Fault rules (each becomes a :class:`StopReason` naming the node and code):
   NMT state during the trial;
 * warning bits that contradict the host's count (records lost on the bus);
 * the actual position more than ``max_deviation_qc`` off the plan.
+
+Only the first reason stops the trial and is logged as an error. What the drives report after
+the stop command is the stop taking effect (quick stop active, IP mode ended, positions leaving
+the plan...): logged once per node and kind at ``info``; anything else reported after the stop
+(an EMCY, a fault) once per node and kind as a ``warning``. So the first cause is never buried.
 """
 
 from __future__ import annotations
@@ -32,6 +37,10 @@ from snakecli.hardware.epos2.state import State, decode_state
 from snakecli.hardware.epos2.pvt import hermite
 
 Frame = tuple[int, bytes]
+
+#: stop kinds that are the axes obeying a stop command: expected once the trial was stopped
+EXPECTED_AFTER_STOP = frozenset({"state", "ip_stopped", "not_started", "deviation", "lost", "warning", "silent",
+                                 "target"})
 
 
 @dataclass(frozen=True)
@@ -127,6 +136,8 @@ class StreamEngine:
         self.underflows = 0
         self.overflows = 0
         self.prefill_frames = 0
+        self.after_stop: dict[str, int] = {"expected": 0, "other": 0, "suppressed": 0}
+        self._after_stop_seen: set[tuple[int | None, str]] = set()
         self._qc_s = self.velocity * (config.counts_per_turn / 60.0)
 
     # -- helpers ---------------------------------------------------------------------------------
@@ -140,11 +151,24 @@ class StreamEngine:
 
     def fail(self, t: float, kind: str, message: str, node: int | None = None, code: int | None = None,
              action: str = "quick_stop") -> None:
-        """Record the first reason to stop (later ones are logged as events only)."""
+        """Record the first reason to stop: an error. After it, reports are the stop taking
+        effect (``info``) or further findings (``warning``), each once per node and kind."""
         prefix = f"node {node}: " if node is not None else ""
-        self.event(t, "error", node, code, prefix + message)
         if self.stop is None:
+            self.event(t, "error", node, code, prefix + message)
             self.stop = StopReason(kind, prefix + message, node, code, action)
+            return
+        key = (node, kind)
+        if key in self._after_stop_seen:
+            self.after_stop["suppressed"] += 1
+            return
+        self._after_stop_seen.add(key)
+        if kind in EXPECTED_AFTER_STOP:
+            self.after_stop["expected"] += 1
+            self.event(t, "info", node, code, f"{prefix}{message} (after the stop: expected)")
+        else:
+            self.after_stop["other"] += 1
+            self.event(t, "warning", node, code, f"{prefix}{message} (after the stop)")
 
     def plan_position(self, col: int, t_rel: float) -> tuple[float, float]:
         """Planned position (qc) and velocity (qc/s) of a column at ``t_rel`` s after the start."""

@@ -14,15 +14,18 @@ import numpy as np
 from snakecli.hardware.buffer import BufferController, BufferParams
 from snakecli.hardware.bustime import BusBudget, frame_time, plan_budget
 from snakecli.hardware.engine import EngineConfig, StreamEngine
+from snakecli.hardware.epos2.config import HostHeartbeat, host_heartbeat
 
 
 @dataclass
 class Session:
-    """The budget, the host loop period and the engine (with its controller) of one run."""
+    """The budget, the host loop period, the engine (with its controller) and the host
+    heartbeat the drives watch, of one run."""
 
     budget: BusBudget
     tick_s: float
     engine: StreamEngine
+    host: HostHeartbeat
 
     @property
     def controller(self) -> BufferController:
@@ -60,7 +63,9 @@ def build_session(position: np.ndarray, velocity: np.ndarray, segment_ms: np.nda
     # the typical segment sets the bus budget and the host period (a short remainder at the end does not)
     segment_s = float(np.median(body)) / 1000.0 if body.size else 0.001
     hb_s = heartbeat_ms / 1000.0
-    budget = plan_budget(bitrate=bitrate, nodes=len(nodes), segment_s=segment_s, heartbeat_s=hb_s, budget=bus_budget)
+    host = host_heartbeat(tuple(int(n) for n in nodes), heartbeat_ms)
+    budget = plan_budget(bitrate=bitrate, nodes=len(nodes), segment_s=segment_s, heartbeat_s=hb_s, budget=bus_budget,
+                         host_heartbeat_s=host.period_s)
     tick = host_tick_for(segment_s)
     records_per_s = budget.record_bits_per_s / (frame_time(8, bitrate) * bitrate)
     ctl = BufferController(seg, len(nodes), tick_s=tick, records_per_s=records_per_s, params=params,
@@ -79,4 +84,4 @@ def build_session(position: np.ndarray, velocity: np.ndarray, segment_ms: np.nda
         warning_timeout_s=max(2.0 * fb, 3.0 * segment_s, WARNING_FLOOR_S) + latency,
         max_deviation_qc=max_deviation_qc, start_grace_s=2.0 * fb + latency + 0.05,
     )
-    return Session(budget=budget, tick_s=tick, engine=StreamEngine(position, velocity, seg, cfg, ctl))
+    return Session(budget=budget, tick_s=tick, engine=StreamEngine(position, velocity, seg, cfg, ctl), host=host)

@@ -9,13 +9,19 @@ Order (nothing moves until every check passed):
    (or is reset with ``reset_faults``), has the profile's encoder resolution, and its limits
    (0x607F, 0x60C5) admit the trial; its position is the trial's start pose (home offsets are
    recorded) — otherwise refuse with the difference;
-3. ``dry_run`` stops here. Otherwise: PDO mapping (pre-operational), NMT start, mode 7 / PVT,
-   warning levels, ramps, buffer cleared, enabled, buffer access on; verified by SDO;
+3. ``dry_run`` stops here. Otherwise: the host heartbeat starts (a periodic send owned by
+   python-can: it keeps beating if this loop stalls and ends with the process); PDO mapping
+   (pre-operational), NMT start, heartbeats (every drive watches the host's: 0x1016:1), mode
+   7 / PVT, warning levels, ramps, buffer cleared, enabled, buffer access on; verified by SDO;
 4. SYNC on; the FIFOs prefilled; one controlword frame (shared COB-ID 0x200) starts all axes;
-5. the engine's loop: records by RPDO, TPDO feedback, faults; at the end controlword 0x000F.
+5. the engine's loop: records by RPDO, TPDO feedback, faults; at the end controlword 0x000F;
+6. after the final stop: the drives' watch on the host heartbeat is switched off (0x1016:1 = 0,
+   so drives left enabled and still do not fault when the host leaves), then the heartbeat stops.
 
 Any fault or Ctrl-C sends one stop frame to every axis (quick stop for faults, halt for
-Ctrl-C), logs the cause and raises one :mod:`snakecli.errors` error.
+Ctrl-C), logs the cause and raises one :mod:`snakecli.errors` error. If the host dies (or
+its adapter is unplugged), its heartbeat stops and every drive faults by itself after the
+heartbeat time-out (EMCY 0x8130, quick-stop ramp), or earlier when its FIFO runs dry.
 """
 
 from __future__ import annotations
@@ -170,6 +176,8 @@ class Streamer:
         self.eng = None
         self._nmt_started = False
         self.home: dict[int, dict[str, int]] = {}
+        self._heartbeat_task: Any = None
+        self._consumers_armed = False
 
     # -- public ----------------------------------------------------------------------------------
     def run(self) -> dict[str, Any]:
@@ -283,6 +291,12 @@ class Streamer:
     def _close(self) -> None:
         net = self.network
         if net is not None:
+            if self._consumers_armed and self._heartbeat_task is not None:
+                try:
+                    self._disarm_consumers()
+                except Exception:  # noqa: BLE001 - closing: never mask the run's own error
+                    pass
+            self._stop_heartbeat()  # only now, after the final stop
             try:
                 net.sync.stop()
             except Exception:
@@ -399,16 +413,23 @@ class Streamer:
             heartbeat_ms=self.robot.can.heartbeat_ms, velocity_warning_rpm=int(min(act.max_speed_rpm, 25000)),
             acceleration_warning_rpm_s=int(act.max_acceleration_rpm_s),
             stop_deceleration_rpm_s=int(act.max_acceleration_rpm_s),
-            underflow_level=sess.controller.params.underflow_level, overflow_level=sess.controller.params.overflow_level)
+            underflow_level=sess.controller.params.underflow_level, overflow_level=sess.controller.params.overflow_level,
+            host=sess.host)
+        self._start_heartbeat()
         for n in self.nodes:
             self.drives[n].write_all(cfg.pdo_writes(n, feedback_every=sess.budget.feedback_every))
         self._nmt_started = True  # from here on drives may be enabled: failures send a quick stop
         self.network.nmt.send_command(0x01)  # NMT start all
         time.sleep(0.005)
+        self._consumers_armed = True  # from here on a drive may watch the host: disarm at the end
         for n in self.nodes:
             self.drives[n].write_all(cfg.drive_writes(settings) + cfg.enable_writes())
         for n in self.nodes:
             d = self.drives[n]
+            hb = d.read(ob.CONSUMER_HEARTBEAT, 1)
+            if hb != sess.host.consumer_value:
+                raise DriveFault(f"node {n}: consumer heartbeat 0x1016:1 reads 0x{hb:08X}, wrote "
+                                 f"0x{sess.host.consumer_value:08X} (host heartbeat not watched)", node=n, code=hb)
             sw = d.statusword()
             ips = d.read(ob.IP_BUFFER_STATUS, 1)
             if d.read(ob.MODES_DISPLAY) != ob.MODE_IPM:
@@ -418,7 +439,66 @@ class Streamer:
             if decode_state(sw) is not State.OPERATION_ENABLED or not ips & ob.IPS_BUFFER_ENABLED:
                 raise DriveFault(f"node {n}: not ready after configuration (statusword 0x{sw:04X}, 0x20C4:1 0x{ips:04X})",
                                  node=n, code=sw)
-        self._event(-1.0, "info", None, None, "configured: IPM/PVT, PDOs mapped, enabled, buffers cleared")
+        self._event(-1.0, "info", None, None, "configured: IPM/PVT, PDOs mapped, host heartbeat watched, enabled, "
+                                              "buffers cleared")
+
+    # -- host heartbeat ----------------------------------------------------------------------------
+    def _start_heartbeat(self) -> None:
+        """The host's heartbeat as a periodic send owned by python-can (BCM on SocketCAN, a
+        thread elsewhere): it beats while this loop stalls and stops when the process dies."""
+        host = self.session.host
+        self._heartbeat_task = self.network.send_periodic(host.cob_id, host.data, host.period_s)
+        self.summary["host_heartbeat"] = {"node": host.node_id, "cob_id": host.cob_id, "period_ms": host.period_ms,
+                                          "timeout_ms": host.timeout_ms}
+        self._event(-1.0, "info", None, None,
+                    f"host heartbeat on COB-ID 0x{host.cob_id:03X} every {host.period_ms} ms; every drive faults "
+                    f"(EMCY 0x8130) {host.timeout_ms} ms after the last one")
+
+    def _stop_heartbeat(self) -> None:
+        task, self._heartbeat_task = self._heartbeat_task, None
+        if task is not None:
+            try:
+                task.stop()
+            except Exception:  # noqa: BLE001 - closing; the bus may be gone
+                pass
+
+    def _disarm_consumers(self) -> None:
+        """0x1016:1 = 0 on every node at once (raw expedited SDO downloads, one time-out in
+        all), so that drives left enabled and still do not fault when the heartbeat stops."""
+        net = self.network
+        ok: set[int] = set()
+
+        def on_reply(can_id: int, data: bytearray, timestamp: float) -> None:
+            if len(data) == 8 and data[0] == 0x60 and data[1:4] == b"\x16\x10\x01":
+                ok.add(can_id - 0x580)
+
+        request = bytes([0x23, 0x16, 0x10, 0x01, 0, 0, 0, 0])  # download 0x1016:1 = 0
+        targets = [n for n in self.nodes if n in self.drives]
+        for n in targets:
+            net.subscribe(0x580 + n, on_reply)
+        try:
+            for n in targets:
+                net.send_message(0x600 + n, request)
+            deadline = time.monotonic() + min(self.opt.sdo_timeout_s, 0.2) + len(targets) * 0.0003
+            while time.monotonic() < deadline and len(ok) < len(targets):
+                time.sleep(0.002)
+        except Exception as exc:  # noqa: BLE001 - bus off: the drives will fault on the time-out
+            self._event(self._rel_now(), "warning", None, None, f"host heartbeat watch not switched off: {exc}")
+            return
+        finally:
+            for n in targets:
+                net.unsubscribe(0x580 + n, on_reply)
+        left = [n for n in targets if n not in ok]
+        if left:
+            self._event(self._rel_now(), "warning", left[0], None,
+                        f"host heartbeat watch not switched off on node{'s' if len(left) > 1 else ''} "
+                        f"{', '.join(map(str, left))}: they fault (EMCY 0x8130) when the heartbeat stops")
+        else:
+            self._event(self._rel_now(), "info", None, None, "host heartbeat watch switched off on every node")
+
+    def _rel_now(self) -> float:
+        eng = self.eng
+        return round(time.monotonic() - eng.t0, 6) if eng is not None and eng.t0 is not None else -1.0
 
     # -- streaming -------------------------------------------------------------------------------
     def _send(self, cob: int, data: bytes, now: float) -> None:
@@ -455,11 +535,14 @@ class Streamer:
                 f = eng.fb[j]
                 self.log.feedback(ts - eng.t0, cob & 0x7F, f.statusword, f.ip_status, f.position, int(depth[j]))
 
-    def _log_sent(self, frames: list[tuple[int, bytes, int, int]], now: float) -> None:
+    def _log_sent(self, frames: list[tuple[int, bytes, int, int]], now: float, t0: float | None = None) -> None:
+        """Log records sent at host time ``now``, ``t`` relative to the start (``t0``: the start
+        instant, default the engine's). The prefill is logged against the planned start (after
+        its frames' bus time), so its records have t < 0: sent before motion."""
         if self.log is None:
             return
         pos, vel, seg = self.plan.motor_position, self.plan.motor_velocity, self.plan.segment_ms
-        t = now - self.eng.t0 if self.eng.t0 is not None else 0.0
+        t = now - (self.eng.t0 if t0 is None else t0)
         for _, _, j, k in frames:
             self.log.sent(t, self.nodes[j], k, int(pos[k, j]), int(vel[k, j]), int(seg[k]))
 
@@ -489,20 +572,24 @@ class Streamer:
         now = time.monotonic()
         try:
             self._drain(now)  # boot-ups and state changes from the configuration
-            frames = eng.prefill(now)
-            for cob, data, _, _ in frames:
+            prefill = eng.prefill(now)
+            for cob, data, _, _ in prefill:
                 self._send(cob, data, now)
-            self._log_sent(frames, now)
-            time.sleep(eng.start_delay_s)
+            time.sleep(eng.start_delay_s)  # a full start delay after the last prefill frame was queued
             t0 = time.monotonic()
             self._send(*eng.start_frame(), t0)
             eng.mark_started(t0)
+            self._log_sent(prefill, now, t0=t0)  # t < 0: sent before the start
             self.say(f"started {len(self.nodes)} axes: {eng.ctl.n_records} records each, "
                      f"{eng.ctl.duration:.2f} s")
             next_t = t0
             last_ui = 0.0
             while True:
                 now = time.monotonic()
+                hb_stop = self.host_faults.heartbeat_stops_at
+                if hb_stop is not None and self._heartbeat_task is not None and now - t0 >= hb_stop:
+                    self._stop_heartbeat()
+                    eng.event(now, "warning", None, None, "host heartbeat stopped (injected: hostdead)")
                 if stalls and now - t0 >= stalls[0][0]:
                     _, dur = stalls.pop(0)
                     eng.event(now, "warning", None, None, f"host stall of {dur * 1000:.0f} ms (injected)")
@@ -557,8 +644,8 @@ class Streamer:
                 sent = True
             except Exception as exc:  # bus off: the drives stop themselves when their FIFO runs dry
                 eng.event(t, "error", None, None, f"stop frame could not be sent: {exc}")
-        if sent:
-            eng.event(t, "error", None, None,
+        if sent:  # the action taken; the cause is the one error logged before
+            eng.event(t, "warning", None, None,
                       f"{'quick stop' if reason.action == 'quick_stop' else 'halt'} sent to all axes: {reason.message}")
         # watch the axes stop for one segment (plus the feedback latency)
         until = t + max(eng.ctl.min_segment_s, eng.cfg.feedback_period_s) + eng.cfg.latency_s + 0.05
@@ -589,7 +676,8 @@ class Streamer:
             s["bus_load_peak"] = round(peak, 4)
         if eng.stop is not None:
             s.update(stop_kind=eng.stop.kind, stop_node=eng.stop.node, stop_code=eng.stop.code,
-                     stop_message=eng.stop.message)
+                     stop_message=eng.stop.message, first_cause=eng.stop.message,
+                     reports_after_stop=dict(eng.after_stop))
 
     def _raise(self, r: StopReason) -> None:
         if r.kind == "interrupt":

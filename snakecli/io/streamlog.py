@@ -4,7 +4,8 @@ Topics (JSON, one schema each): ``/stream/sent`` (one message per PVT record sen
 ``/stream/feedback`` (one per TPDO received), ``/stream/events`` (state changes, EMCY,
 warnings, the reason for any stop); metadata ``snake.summary`` at the end. Small chunks: a
 crash or kill loses at most the last chunk. ``log_time`` is the host's wall clock (ns);
-``t`` is seconds since the start command (negative before it).
+``t`` is seconds since the start command, negative before it: the prefill's records (sent
+before the start) have ``t < 0``, and so do the set-up events.
 """
 
 from __future__ import annotations
@@ -21,7 +22,7 @@ CHUNK_SIZE = 16 * 1024
 SENT_SCHEMA = {
     "title": "snake.stream.Sent", "type": "object",
     "properties": {
-        "t": {"type": "number", "description": "s since the start command"},
+        "t": {"type": "number", "description": "s since the start command (< 0: sent before it, the prefill)"},
         "node": {"type": "integer", "description": "CAN node id"},
         "index": {"type": "integer", "description": "0-based record (sample) index"},
         "position": {"type": "integer", "description": "qc"},

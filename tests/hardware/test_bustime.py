@@ -18,7 +18,8 @@ def test_budget_at_paper_and_fine_segments():
     b150 = plan_budget(bitrate=1_000_000, nodes=36, segment_s=0.15, heartbeat_s=0.1)
     assert b150.feedback_every == 1 and b150.sync_period_s == 0.05 and b150.load < 0.2
     b20 = plan_budget(bitrate=1_000_000, nodes=36, segment_s=0.02, heartbeat_s=0.1)
-    assert b20.within and b20.load == pytest.approx((36 * 135 * 2 / 0.02 + 55 / 0.02 + 36 * 65 / 0.1) / 1e6)
+    # records + feedback + SYNC + 36 drive heartbeats + the host's heartbeat (1-byte frames, 65 bits)
+    assert b20.within and b20.load == pytest.approx((36 * 135 * 2 / 0.02 + 55 / 0.02 + 36 * 65 / 0.1 + 65 / 0.1) / 1e6)
     b10 = plan_budget(bitrate=1_000_000, nodes=36, segment_s=0.01, heartbeat_s=0.1)
     assert b10.feedback_every > 1 and b10.within  # feedback decimated to fit 60 %
     b5 = plan_budget(bitrate=1_000_000, nodes=36, segment_s=0.005, heartbeat_s=0.1)
@@ -33,3 +34,13 @@ def test_bus_clock_serialises_frames():
     e3 = c.transmit(1.0, 0)
     assert e3 == pytest.approx(1.0 + 55e-6)
     assert c.bits == 325 and c.frames == 3
+
+
+def test_host_heartbeat_counts_in_the_budget():
+    base = dict(bitrate=1_000_000, nodes=36, segment_s=0.02, heartbeat_s=0.1)
+    off = plan_budget(**base, host_heartbeat_s=0.0)
+    fast = plan_budget(**base, host_heartbeat_s=0.02)
+    assert plan_budget(**base).host_heartbeat_s == 0.1  # default: the drives' period
+    assert fast.heartbeat_load - off.heartbeat_load == pytest.approx(65 / 0.02 / 1e6)
+    assert fast.record_bits_per_s == pytest.approx(off.record_bits_per_s - 65 / 0.02)
+    assert plan_budget(**base).as_dict()["host_heartbeat_ms"] == 100

@@ -163,3 +163,42 @@ def test_pdo_writes_are_accepted_by_the_emulator():
     assert n._rpdo_by_cob[0x307][1].entries == [(0x20C1, 0, 64)]
     assert n.tpdos[0].entries == [(0x6041, 0, 16), (0x20C4, 1, 16), (0x6064, 0, 32)] and n.tpdos[0].trans_type == 3
     assert not n.tpdos[1].valid and not n.rpdos[2].valid
+
+
+def test_host_heartbeat_consumer_times_out_into_fault_and_quick_stop():
+    """0x1016:1 = 0x7F << 16 | 300 ms: watching starts at the first host heartbeat (CiA 301);
+    300 ms without one: EMCY 0x8130, Fault, the motion ramps down on the quick-stop deceleration."""
+    host = cfg.host_heartbeat(tuple(range(1, 37)), 100)
+    n = EmulatedEpos2(3)
+    configure_direct(n, DriveSettings(100, 8000, 20000, 20000, host=host), 1, 0.0)
+    assert n.read_value(0x1016, 1) == 0x007F012C and n.consumes(0x77F) and not n.consumes(0x77E)
+    assert n.consumer_deadline is None  # not armed before the first heartbeat
+    n.advance(1.0)
+    assert n.state is State.OPERATION_ENABLED and not n.heartbeat_timeouts
+    recs = [(0, 0, 100)] + [(2000 * k, 1200, 100) for k in range(1, 20)]
+    for p, v, t in recs:
+        n.receive(0x303, pack_record(p, v, t), 1.0)
+    n.receive(0x200, struct.pack("<H", 0x1F), 1.0)
+    for k in range(6):  # beats every 100 ms keep it going
+        n.advance(1.0 + 0.1 * k)
+        n.receive(0x77F, b"\x05", 1.0 + 0.1 * k)
+    assert n.heartbeats_consumed == 6 and n.state is State.OPERATION_ENABLED and n.ip_running
+    outs = n.advance(1.5 + 0.2999)
+    assert not n.heartbeat_timeouts and not [o for o in outs if o[1] == 0x83]
+    outs = n.advance(1.5 + 0.3001)  # the host's last heartbeat was at 1.5 s
+    assert n.heartbeat_timeouts == [pytest.approx(1.8)]
+    emcy = [d for _, c, d in outs if c == 0x83]
+    assert emcy and struct.unpack_from("<H", emcy[0])[0] == ob.EMCY_HEARTBEAT == 0x8130
+    assert n.state is State.FAULT and not n.ip_running and n.underflows == 0
+    v0 = abs(n.velocity_demand(1.8))
+    assert v0 > 0  # it was moving: quick-stop ramp, 20000 rpm/s
+    n.advance(3.0)
+    assert n.velocity_demand(3.0) == 0 and n.target_reached
+    assert len(n.heartbeat_timeouts) == 1  # one fault, not one per period
+
+
+def test_consumer_off_never_times_out():
+    n = configured()
+    n.receive(0x77F, b"\x05", 0.0)  # not watched (0x1016:1 = 0)
+    n.advance(5.0)
+    assert n.state is State.OPERATION_ENABLED and not n.heartbeat_timeouts and n.heartbeats_consumed == 0

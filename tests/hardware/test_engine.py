@@ -90,3 +90,24 @@ def test_dead_node_still_detected_while_the_others_feed_back():
         t += 0.02
     assert e.stop is not None and e.stop.kind == "silent" and e.stop.node == 1
     assert t - 0.1 <= e.cfg.silent_timeout_s + 0.05
+
+
+def test_after_the_stop_the_first_cause_stays_the_only_error():
+    """The quick stop makes every node leave operation enabled: expected, so info (once per node);
+    the first cause is the one error."""
+    e = engine()
+    e.feed(0x181, tpdo(), 0.02)
+    e.feed(0x082, struct.pack("<HBB", 0x8110, 1, 0) + bytes(4), 0.04)  # the cause
+    assert e.stop.kind == "emcy" and e.stop.node == 2
+    for k in range(5):  # quick stop active (0x0017) on both, several feedback rounds
+        e.feed(0x181, tpdo(sw=0x0217), 0.06 + 0.02 * k)
+        e.feed(0x182, tpdo(sw=0x0217), 0.06 + 0.02 * k)
+    e.feed(0x081, struct.pack("<HBB", 0x8130, 1, 0) + bytes(4), 0.2)  # something else after the stop
+    errors = [ev for ev in e.events if ev.level == "error"]
+    assert [ev.message for ev in errors] == ["node 2: EMCY 0x8110 CAN overrun"]
+    left = [ev for ev in e.events if "left operation enabled" in ev.message]
+    assert len(left) == 2 and all(ev.level == "info" and "after the stop" in ev.message for ev in left)
+    other = [ev for ev in e.events if ev.level == "warning"]
+    assert len(other) == 1 and "0x8130" in other[0].message and other[0].node == 1
+    assert e.after_stop == {"expected": 2, "other": 1, "suppressed": 8}
+    assert e.stop.message == "node 2: EMCY 0x8110 CAN overrun"

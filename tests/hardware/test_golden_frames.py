@@ -45,12 +45,37 @@ def test_configuration_sdo_frames_golden():
         (0x605, bytes.fromhex("2300140100020000")),  # 0x1400:1 = 0x200 (on)
     ]
     net.sent.clear()
-    d.write_all(cfg.drive_writes(cfg.DriveSettings(100, 8000, 20000, 20000))[:3])
+    host = cfg.host_heartbeat(tuple(range(1, 37)), 100)
+    d.write_all(cfg.drive_writes(cfg.DriveSettings(100, 8000, 20000, 20000, host=host))[:4])
     assert net.sent == [
         (0x605, bytes.fromhex("2b17100064000000")),  # 0x1017 = 100 ms heartbeat
+        (0x605, bytes.fromhex("231610012c017f00")),  # 0x1016:1 = 0x007F012C: watch node 0x7F, 300 ms
         (0x605, bytes.fromhex("2f60600007000000")),  # 0x6060 = 7 (IPM)
         (0x605, bytes.fromhex("2bc06000ffff0000")),  # 0x60C0 = -1 (PVT)
     ]
+    # verified by SDO read-back
+    net.sent.clear()
+    assert d.read(0x1016, 1) == 0x007F012C
+    assert net.sent == [(0x605, bytes.fromhex("4016100100000000"))]
+
+
+def test_host_heartbeat_frame_golden():
+    """The host's heartbeat: COB-ID 0x700 + the host id (0x7F, free among nodes 1..36), one byte
+    0x05 (operational), sent by python-can's periodic task at the profile's heartbeat period."""
+    import can
+
+    host = cfg.host_heartbeat(tuple(range(1, 37)), 100)
+    assert (host.cob_id, host.data, host.period_s, host.timeout_ms) == (0x77F, b"\x05", 0.1, 300)
+    assert cfg.host_heartbeat((1, 2, 127), 100).cob_id == 0x703  # 0x7F taken: the lowest free id
+    with can.Bus(interface="virtual", channel="snake-hb-golden", receive_own_messages=False) as tx, \
+            can.Bus(interface="virtual", channel="snake-hb-golden") as rx:
+        net = canopen.Network(tx)
+        task = net.send_periodic(host.cob_id, host.data, 0.01)
+        try:
+            msg = rx.recv(timeout=2.0)
+        finally:
+            task.stop()
+    assert (msg.arbitration_id, bytes(msg.data), msg.is_extended_id) == (0x77F, b"\x05", False)
 
 
 def test_sdo_abort_becomes_drive_fault_with_code():

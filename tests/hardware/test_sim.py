@@ -56,3 +56,46 @@ def test_host_cpu_per_cycle_is_measured():
     r = simulate(pos, vel, seg, NODES)
     assert r.completed and 0 < r.host_cpu_ms_mean < 50
     assert np.isfinite(r.host_cpu_ms_p99)
+
+
+def test_host_heartbeat_runs_and_a_normal_trial_completes():
+    pos, vel, seg = synthetic_arrays(40, 20)
+    r = simulate(pos, vel, seg, NODES)
+    assert r.completed and r.host_heartbeat.cob_id == 0x77F
+    assert all(n.heartbeats_consumed >= 8 and not n.heartbeat_timeouts for n in r.nodes.values())
+
+
+def test_host_dies_every_node_faults_on_the_heartbeat_timeout_and_stops():
+    """The host process dies 1 s into the trial: its heartbeat, SYNC and loop stop, nothing more is
+    sent (not even a stop). 100 ms segments: the FIFOs hold more than the 300 ms time-out, so it is
+    the heartbeat consumer, not an underflow, that stops every drive, within the time-out."""
+    from snakecli.hardware.epos2 import objects as ob
+    from snakecli.hardware.epos2.state import State
+
+    pos, vel, seg = synthetic_arrays(40, 100, amplitude_qc=40000)
+    r = simulate(pos, vel, seg, NODES, host_dies_at=1.0, settle_s=1.0)
+    assert not r.completed and r.host_died_at is not None
+    timeout = r.host_heartbeat.timeout_ms / 1000.0
+    last = r.last_host_heartbeat
+    assert r.host_died_at - r.host_heartbeat.period_s <= last <= r.host_died_at
+    for n, node in r.nodes.items():
+        assert node.stop_command_at is None  # the dead host sent no stop
+        assert len(node.heartbeat_timeouts) == 1, n
+        t_fault = node.heartbeat_timeouts[0]
+        assert abs(t_fault - (last + timeout)) < 0.001, (n, t_fault, last)
+        assert (t_fault, ob.EMCY_HEARTBEAT) in node.emcy_sent
+        assert node.underflows == 0 and node.state is State.FAULT and not node.ip_running
+        assert node.velocity_demand(node.now) == 0  # ramped down to standstill
+    assert r.underflows == 0
+
+
+def test_only_the_heartbeat_stops_drives_fault_with_0x8130_and_the_host_names_it():
+    """hostdead: the heartbeat stops, the host keeps streaming; the drives still fault on it."""
+    pos, vel, seg = synthetic_arrays(60, 20)
+    r = simulate(pos, vel, seg, NODES, heartbeat_stops_at=0.2)
+    assert r.stop is not None and r.stop.kind == "emcy" and r.stop.code == 0x8130
+    assert "life guard / heartbeat error" in r.stop.message
+    timeout = r.host_heartbeat.timeout_ms / 1000.0
+    assert all(len(n.heartbeat_timeouts) == 1 and n.heartbeat_timeouts[0] <= r.host_died_at + timeout + 1e-9
+               for n in r.nodes.values())
+    assert r.stop_detected_at - (r.last_host_heartbeat + timeout) < 0.03  # seen within a host tick or two

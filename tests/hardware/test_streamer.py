@@ -53,6 +53,19 @@ def test_whole_trial_every_node_gets_exactly_the_plan(tmp_path, robot):
     assert len(f.topic("/stream/sent")) == 36 * 30
     assert f.topic("/stream/feedback") and f.metadata["snake.summary"]["result"] == "completed"
     assert (tmp_path / "bus.asc").stat().st_size > 1000 and st.summary["can_log_frames"] > 36 * 30
+    # the drives watched the host's heartbeat all along, and were told to stop watching at the end
+    hb = st.summary["host_heartbeat"]
+    assert hb == {"node": 0x7F, "cob_id": 0x77F, "period_ms": 100, "timeout_ms": 300}
+    for node in st.runner.nodes.values():
+        assert node.heartbeats_consumed >= 1 and not node.heartbeat_timeouts
+        assert node.read_value(0x1016, 1) == 0  # disarmed after the final stop
+    assert any("host heartbeat watch switched off on every node" in e["message"] for e in f.topic("/stream/events"))
+    # prefill records went out before the start: negative t; the others after it
+    sent = f.topic("/stream/sent")
+    pre = [r for r in sent if r["t"] < 0]
+    assert len(pre) == st.eng.prefill_frames >= 2 * 36
+    assert all(r["t"] >= 0 for r in sent[len(pre):])
+    assert {r["index"] for r in pre} == set(range(len(pre) // 36))
 
 
 def _stopped_in_time(st, err, node_excluded):
@@ -207,3 +220,37 @@ def test_empty_bus_names_every_missing_node_after_one_timeout(tmp_path, robot):
     assert isinstance(err, DriveFault) and "nodes 1, 2, 3" in str(err) and "36 did not answer" in str(err)
     assert elapsed < 5.0, elapsed  # one time-out (+ plan checks), far from 36 of them
     assert st.summary["result"].startswith("refused")
+
+
+def test_host_heartbeat_lost_every_drive_faults_and_the_first_cause_is_named(tmp_path, robot):
+    """hostdead@0.1: the host's heartbeat stops (nothing else does); every emulated drive times
+    out on it (300 ms), raises EMCY 0x8130 and faults; the trial stops naming the first such node."""
+    st, plan, err, f = stream(tmp_path, robot, faults=["hostdead@0.1"])
+    assert isinstance(err, DriveFault) and "EMCY 0x8130 life guard / heartbeat error" in str(err)
+    assert err.code == 0x8130 and st.summary["stop_code"] == 0x8130
+    for n, node in st.runner.nodes.items():
+        assert node.heartbeat_timeouts, f"node {n} did not notice the host heartbeat stopping"
+        assert node.state.name == "FAULT" and node.underflows == 0
+    first = st.summary["first_cause"]
+    assert str(err).startswith(first) and f.metadata["snake.summary"]["first_cause"] == first
+    _one_error_then_expected(f, first)
+
+
+def _one_error_then_expected(f, first):
+    events = f.topic("/stream/events")
+    errors = [e for e in events if e["level"] == "error"]
+    assert [e["message"] for e in errors] == [first], errors
+    assert not any("left operation enabled" in e["message"] and e["level"] != "info" for e in events)
+
+
+def test_after_a_stop_the_first_cause_is_not_buried(tmp_path, robot):
+    """Node 5 dies: the other 35 quick-stop and leave operation enabled. That is expected: info,
+    once per node; the one error, the final line and snake.summary name node 5."""
+    st, plan, err, f = stream(tmp_path, robot, faults=["die:5@0.2"])
+    assert isinstance(err, DriveFault) and err.node == 5 and str(err).startswith("node 5: silent")
+    summary = f.metadata["snake.summary"]
+    assert summary["first_cause"].startswith("node 5: silent") and str(summary["stop_node"]) == "5"
+    _one_error_then_expected(f, st.summary["first_cause"])
+    left = [e for e in f.topic("/stream/events") if "left operation enabled" in e["message"]]
+    assert left and len({e["node"] for e in left}) == len(left)  # once per node
+    assert st.summary["reports_after_stop"]["expected"] >= len(left)

@@ -34,3 +34,12 @@ def test_log_stays_readable_when_the_writer_fails_midway(tmp_path):
     except RuntimeError:
         pass
     assert len(open_mcap(p, kind="stream").topic("/stream/sent")) == 1
+
+
+def test_records_sent_before_the_start_keep_their_negative_time(tmp_path):
+    p = tmp_path / "s.mcap"
+    with StreamLog(p) as log:
+        log.sent(-0.012345, 5, 0, 0, 0, 20)  # prefill, 12.3 ms before the start command
+        log.sent(0.02, 5, 8, 10, 1, 20)
+    sent = open_mcap(p, kind="stream").topic("/stream/sent")
+    assert [r["t"] for r in sent] == [-0.012345, 0.02]

@@ -13,6 +13,8 @@ A fault is written ``KIND[:NODE][@T][=VALUE]`` (``T`` in s since the trajectory'
 ``offset:N=Q``  node N starts Q qc away from the trial's start pose
 ``stall@T=MS``  the host loop stalls MS ms at T (may repeat)
 ``busoff@T``    the host's CAN interface goes bus-off at T
+``hostdead@T``  the host's heartbeat stops at T, nothing else (the drives' heartbeat consumer
+                must fault them: EMCY 0x8130)
 =============  =====================================================================
 """
 
@@ -25,7 +27,7 @@ from snakecli.errors import InputError
 
 _RX = re.compile(r"^(?P<kind>[a-z]+)(?::(?P<node>\d+))?(?:@(?P<at>[0-9.]+))?(?:=(?P<value>[-0-9a-fA-Fx.]+))?$")
 NODE_KINDS = ("missing", "die", "late", "drop", "nostart", "following", "emcy", "offset")
-HOST_KINDS = ("stall", "busoff")
+HOST_KINDS = ("stall", "busoff", "hostdead")
 
 
 @dataclass(frozen=True)
@@ -52,10 +54,11 @@ class NodeFaults:
 
 @dataclass
 class HostFaults:
-    """Faults of the host side: loop stalls (t, s) and a bus-off time."""
+    """Faults of the host side: loop stalls (t, s), a bus-off time, the time its heartbeat stops."""
 
     stalls: list[tuple[float, float]] = field(default_factory=list)
     busoff_at: float | None = None
+    heartbeat_stops_at: float | None = None
 
 
 def parse_fault(text: str) -> Fault:
@@ -80,7 +83,7 @@ def parse_fault(text: str) -> Fault:
         except ValueError:
             raise InputError(f"--emulate-fault {text!r}: value {raw!r} is not a number") from None
     at = float(m["at"]) if m["at"] else None
-    needs_at = {"die", "following", "emcy", "stall", "busoff", "drop"}
+    needs_at = {"die", "following", "emcy", "stall", "busoff", "drop", "hostdead"}
     if kind in needs_at and at is None:
         raise InputError(f"--emulate-fault {text!r}: {kind} needs a time or count (@...)")
     needs_value = {"late", "emcy", "offset", "stall"}
@@ -100,6 +103,9 @@ def build_faults(specs: list[str] | tuple[str, ...]) -> tuple[dict[int, NodeFaul
             continue
         if f.kind == "busoff":
             host.busoff_at = f.at
+            continue
+        if f.kind == "hostdead":
+            host.heartbeat_stops_at = f.at
             continue
         nf = nodes.setdefault(int(f.node), NodeFaults())
         if f.kind == "missing":

@@ -3,7 +3,9 @@
 What it does, after ``EPOS2.md``:
 
 * NMT (start / stop / pre-operational / reset node / reset communication), boot-up message,
-  heartbeat producer (0x1017);
+  heartbeat producer (0x1017) and consumer (0x1016:1 = node id << 16 | time-out ms: watching
+  starts at the first heartbeat heard after the entry is written, CiA 301; a time-out raises
+  EMCY 0x8130, the drive goes to Fault and stops on the quick-stop ramp);
 * SDO server over the object table of :mod:`snakecli.hardware.epos2.objects` with the abort
   codes of a real drive (unknown index/subindex, read-only/write-only, length, range, wrong
   device or NMT state, PDO mapping/length);
@@ -79,6 +81,8 @@ class EmulatedEpos2:
         self.underflows = 0
         self.overflows = 0
         self.emcy_sent: list[tuple[float, int]] = []
+        self.heartbeats_consumed = 0
+        self.heartbeat_timeouts: list[float] = []
         self.min_used: int | None = None
         self.stop_command_at: float | None = None
 
@@ -94,6 +98,7 @@ class EmulatedEpos2:
         self.nmt = NMT_PREOP
         self.next_heartbeat: float | None = None
         self._reschedule_heartbeat(t)
+        self.consumer_deadline: float | None = None  # host heartbeat expected by then
 
     def _default_pdos(self) -> None:
         """Default mapping of EPOS2.md: RPDO1..4 controlword (+6060/607A/60FF), TPDO1 statusword."""
@@ -146,13 +151,25 @@ class EmulatedEpos2:
         period = self.od[(ob.PRODUCER_HEARTBEAT, 0)]
         self.next_heartbeat = t + period / 1000.0 if period else None
 
+    def consumed_heartbeat(self) -> tuple[int, float] | None:
+        """(producer node id, time-out s) of the 0x1016:1 entry, or ``None`` if unused."""
+        v = self.od[(ob.CONSUMER_HEARTBEAT, 1)]
+        node, ms = (v >> 16) & 0xFF, v & 0xFFFF
+        return (node, ms / 1000.0) if node and 1 <= node <= 127 and ms else None
+
+    def consumes(self, cob_id: int) -> bool:
+        """Whether a frame with ``cob_id`` is a heartbeat this node watches."""
+        c = self.consumed_heartbeat()
+        return c is not None and cob_id == 0x700 + c[0]
+
     # ------------------------------------------------------------------------------------------
     # time
     def next_event(self) -> float | None:
         """The earliest time something happens by itself (heartbeat, segment end, fault...)."""
         if self.dead or self.faults.missing:
             return None
-        times = [x for x in (self.next_heartbeat, self.segment_end, self._ramp_end) if x is not None]
+        times = [x for x in (self.next_heartbeat, self.segment_end, self._ramp_end, self.consumer_deadline)
+                 if x is not None]
         if self.ip_start is not None:
             if self.faults.die_at is not None:
                 times.append(self.ip_start + self.faults.die_at)
@@ -189,6 +206,11 @@ class EmulatedEpos2:
         if self.next_heartbeat is not None and e >= self.next_heartbeat - 1e-12:
             out.append((e + RESPONSE_DELAY_S + self.faults.late_s, 0x700 + self.id, bytes([self.nmt])))
             self._reschedule_heartbeat(self.next_heartbeat)
+        if self.consumer_deadline is not None and e >= self.consumer_deadline - 1e-12:
+            # the watched producer (the host) is gone: heartbeat error, fault reaction
+            self.consumer_deadline = None
+            self.heartbeat_timeouts.append(e)
+            self._fault(e, ob.EMCY_HEARTBEAT, out)
         if self.segment_end is not None and e >= self.segment_end - 1e-12:
             self._segment_boundary(self.segment_end, out)
         if self._ramp_end is not None and e >= self._ramp_end - 1e-12:
@@ -444,6 +466,12 @@ class EmulatedEpos2:
             self.od[(index, sub)] = value
             self._reschedule_heartbeat(t)
             return
+        if (index, sub) == (ob.CONSUMER_HEARTBEAT, 1):
+            if value >> 24:
+                raise SdoAbort(ob.ABORT_VALUE_RANGE)
+            self.od[(index, sub)] = value
+            self.consumer_deadline = None  # watching (re)starts with the next heartbeat heard
+            return
         self.od[(index, sub)] = value
 
     def _write_pdo_config(self, index: int, sub: int, value: int) -> None:
@@ -550,6 +578,9 @@ class EmulatedEpos2:
                 out.append((t + RESPONSE_DELAY_S + self.faults.late_s, 0x580 + self.id, reply))
         elif cob_id == (self.od[(ob.COB_ID_SYNC, 0)] & 0x7FF) and self.nmt in (NMT_PREOP, NMT_OPERATIONAL):
             self._sync(t, out)
+        elif self.consumes(cob_id):
+            self.heartbeats_consumed += 1
+            self.consumer_deadline = t + self.consumed_heartbeat()[1]
         elif self.nmt == NMT_OPERATIONAL and cob_id in self._rpdo_by_cob:
             n, pdo = self._rpdo_by_cob[cob_id]
             if pdo.trans_type <= 240:
@@ -575,6 +606,8 @@ class EmulatedEpos2:
             else:
                 self._default_pdos()
                 self.od[(ob.PRODUCER_HEARTBEAT, 0)] = 0
+                self.od[(ob.CONSUMER_HEARTBEAT, 1)] = 0
+                self.consumer_deadline = None
                 self._reschedule_heartbeat(t)
                 self.nmt = NMT_PREOP
             out.append((t + RESPONSE_DELAY_S + self.faults.late_s, 0x700 + self.id, b"\x00"))

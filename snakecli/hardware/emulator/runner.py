@@ -95,14 +95,11 @@ class EmulatorRunner:
                 wait = min(wait, max(0.0, self._pending[0][0] - now))
             msg = self.bus.recv(timeout=wait)
             with self._lock:
+                # one frame per pass, then the nodes' own events and outputs: draining a burst
+                # first would hold back the TPDOs answering the SYNCs inside it, and the host
+                # (which time-stamps feedback on arrival) would see a drive that lags its count
                 if msg is not None and not msg.is_error_frame:
-                    t_arrive = self.now()
-                    t_end = self.clock.transmit(t_arrive, msg.dlc)
-                    cob, data = msg.arbitration_id, bytes(msg.data)
-                    for node in nodes:
-                        if cob == 0 or cob == 0x80 or cob == 0x600 + node.id or cob in node._rpdo_by_cob:
-                            self._queue(node.advance(t_end))
-                            self._queue(node.receive(cob, data, t_end))
+                    self._deliver(nodes, msg)
                 now = self.now()
                 for node in nodes:
                     e = node.next_event()
@@ -112,6 +109,14 @@ class EmulatorRunner:
                 while self._out and self._out[0][0] <= self.now():
                     _, _, cob, data = heapq.heappop(self._out)
                     self.bus.send(can.Message(arbitration_id=cob, data=data, is_extended_id=False))
+
+    def _deliver(self, nodes: list[EmulatedEpos2], msg: can.Message) -> None:
+        t_end = self.clock.transmit(self.now(), msg.dlc)
+        cob, data = msg.arbitration_id, bytes(msg.data)
+        for node in nodes:
+            if cob == 0 or cob == 0x80 or cob == 0x600 + node.id or cob in node._rpdo_by_cob or node.consumes(cob):
+                self._queue(node.advance(t_end))
+                self._queue(node.receive(cob, data, t_end))
 
     def bus_load(self, window_s: float) -> float:
         """Modelled bus load over the last ``window_s`` (under the lock: the thread adds frames)."""

@@ -3,9 +3,10 @@
 Simulated time only: the bus serialises frames at the bitrate with worst-case stuffing and
 CAN arbitration (lowest COB-ID among the host's FIFO head and each node's ready frames, a
 drive's TX mailboxes being served by priority); the host
-loop wakes every ``tick_s`` unless a stall is injected; SYNC comes from an independent
-producer (as a kernel/BCM or adapter timer would); feedback reaches the host at the end of
-its frame. The host runs the same :class:`~snakecli.hardware.engine.StreamEngine` as the real
+loop wakes every ``tick_s`` unless a stall is injected; SYNC and the host's heartbeat come
+from independent producers (as a kernel/BCM or adapter timer would); feedback reaches the host
+at the end of its frame. The host can die (heartbeat, SYNC and its loop all stop: nothing more
+is sent) or lose only its heartbeat. The host runs the same :class:`~snakecli.hardware.engine.StreamEngine` as the real
 streamer, and its CPU time per loop is measured with ``time.perf_counter``.
 
 Used by the benchmark (``tests/benchmarks/bench_stream.py``) and by deterministic tests.
@@ -23,7 +24,7 @@ import numpy as np
 from snakecli.hardware.bustime import BusClock, frame_bits
 from snakecli.hardware.engine import StopReason
 from snakecli.hardware.epos2 import config as cfgmod
-from snakecli.hardware.epos2.config import DriveSettings
+from snakecli.hardware.epos2.config import DriveSettings, HostHeartbeat
 from snakecli.hardware.epos2.records import PvtRecord
 from snakecli.hardware.emulator.faults import NodeFaults
 from snakecli.hardware.emulator.node import EmulatedEpos2
@@ -57,6 +58,9 @@ class SimResult:
     stop_detected_at: float | None
     nodes: dict[int, EmulatedEpos2] = field(repr=False, default_factory=dict)
     records_exact: bool = False
+    host_heartbeat: HostHeartbeat | None = None
+    host_died_at: float | None = None  #: sim time the host died (or its heartbeat stopped)
+    last_host_heartbeat: float | None = None  #: sim time the host's last heartbeat frame ended
 
 
 def configure_direct(node: EmulatedEpos2, settings: DriveSettings, feedback_every: int, t: float) -> None:
@@ -72,7 +76,8 @@ def simulate(position: np.ndarray, velocity: np.ndarray, segment_ms: np.ndarray,
              bitrate: int = 1_000_000, heartbeat_ms: int = 100, counts_per_turn: int = 2000,
              bus_budget: float = 0.6, stalls: list[tuple[float, float]] | None = None,
              node_faults: dict[int, NodeFaults] | None = None, settle_s: float = 0.3,
-             max_speed_rpm: int = 8000, max_accel_rpm_s: int = 20000) -> SimResult:
+             max_speed_rpm: int = 8000, max_accel_rpm_s: int = 20000, host_dies_at: float | None = None,
+             heartbeat_stops_at: float | None = None) -> SimResult:
     """Stream one trial through the simulated bus to emulated nodes.
 
     Args:
@@ -80,14 +85,19 @@ def simulate(position: np.ndarray, velocity: np.ndarray, segment_ms: np.ndarray,
         stalls: host loop stalls (t since start, duration), s.
         node_faults: faults by node id.
         settle_s: simulated time kept running after a stop to watch the axes.
+        host_dies_at: s after the start: the host process dies (its heartbeat, SYNC and loop stop,
+            nothing more is sent); the simulation runs on for the heartbeat time-out + ``settle_s``.
+        heartbeat_stops_at: s after the start: only the host's heartbeat stops.
     """
     stalls = sorted(stalls or [])
     faults = node_faults or {}
     sess: Session = build_session(position, velocity, segment_ms, nodes, bitrate=bitrate, heartbeat_ms=heartbeat_ms,
                                   counts_per_turn=counts_per_turn, bus_budget=bus_budget)
     eng = sess.engine
+    hb = sess.host
     settings = DriveSettings(heartbeat_ms=heartbeat_ms, velocity_warning_rpm=max_speed_rpm,
-                             acceleration_warning_rpm_s=max_accel_rpm_s, stop_deceleration_rpm_s=max_accel_rpm_s)
+                             acceleration_warning_rpm_s=max_accel_rpm_s, stop_deceleration_rpm_s=max_accel_rpm_s,
+                             host=hb)
     emu = {n: EmulatedEpos2(n, counts_per_turn=counts_per_turn, faults=faults.get(n)) for n in nodes}
     for n in emu.values():
         configure_direct(n, settings, sess.budget.feedback_every, 0.0)
@@ -98,6 +108,16 @@ def simulate(position: np.ndarray, velocity: np.ndarray, segment_ms: np.ndarray,
     pending_nodes: set[int] = set()
     sync_period = sess.budget.sync_period_s
     next_sync = 0.0
+    next_hb = 0.0  # the host heartbeat runs from before the configuration
+    last_hb: float | None = None
+    died_at: float | None = None
+
+    def host_gone(at: float) -> bool:
+        return host_dies_at is not None and eng.t0 is not None and at >= eng.t0 + host_dies_at - 1e-12
+
+    def hb_gone(at: float) -> bool:
+        return host_gone(at) or (heartbeat_stops_at is not None and eng.t0 is not None
+                                 and at >= eng.t0 + heartbeat_stops_at - 1e-12)
     host_rx: list[tuple[float, int, bytes]] = []
     node_heap: list[tuple[float, int]] = []
     node_next: dict[int, float | None] = {}
@@ -129,14 +149,21 @@ def simulate(position: np.ndarray, velocity: np.ndarray, segment_ms: np.ndarray,
     horizon = eng.ctl.duration + 5.0
 
     while True:
+        if host_gone(next_tick) and died_at is None and end_at is None:  # the host process is gone: nothing more from it
+            died_at = eng.t0 + host_dies_at
+            host_q.clear()
+            end_at = died_at + hb.timeout_ms / 1000.0 + settle_s
         # earliest ready frame
         heads = []
         if host_q:
             heads.append(host_q[0][0])
-        heads.append(next_sync)
+        if not host_gone(next_sync):
+            heads.append(next_sync)
+        if not hb_gone(next_hb):
+            heads.append(next_hb)
         for n in pending_nodes:
             heads.append(min(f[0] for f in node_q[n]))
-        t_arb = max(bus.busy_until, min(heads)) if inflight is None else float("inf")
+        t_arb = max(bus.busy_until, min(heads)) if inflight is None and heads else float("inf")
         t_del = inflight[0] if inflight is not None else float("inf")
         while node_heap and node_heap[0][0] != node_next.get(node_heap[0][1]):
             heapq.heappop(node_heap)
@@ -151,12 +178,14 @@ def simulate(position: np.ndarray, velocity: np.ndarray, segment_ms: np.ndarray,
             te, cob, data = inflight
             inflight = None
             for n, node in emu.items():
-                if cob == 0 or cob == 0x80 or cob in node._rpdo_by_cob or cob == 0x600 + n:
+                if cob == 0 or cob == 0x80 or cob in node._rpdo_by_cob or cob == 0x600 + n or node.consumes(cob):
                     emit(n, node.advance(te))
                     emit(n, node.receive(cob, data, te))
                     refresh(n)
+            if cob == hb.cob_id:
+                last_hb = te
             base = cob & 0x780
-            if base in (0x180, 0x080, 0x700) and cob != 0x80:
+            if base in (0x180, 0x080, 0x700) and cob != 0x80 and cob != hb.cob_id:
                 host_rx.append((te, cob, data))
         elif t == t_node:
             _, n = heapq.heappop(node_heap)
@@ -166,8 +195,10 @@ def simulate(position: np.ndarray, velocity: np.ndarray, segment_ms: np.ndarray,
             cands: list[tuple[int, str, int]] = []
             if host_q and host_q[0][0] <= t:
                 cands.append((host_q[0][1], "host", 0))
-            if next_sync <= t:
+            if next_sync <= t and not host_gone(next_sync):
                 cands.append((0x80, "sync", 0))
+            if next_hb <= t and not hb_gone(next_hb):
+                cands.append((hb.cob_id, "hb", 0))
             for n in pending_nodes:
                 ready = [f[1] for f in node_q[n] if f[0] <= t]
                 if ready:
@@ -178,6 +209,9 @@ def simulate(position: np.ndarray, velocity: np.ndarray, segment_ms: np.ndarray,
             elif src == "sync":
                 data = b""
                 next_sync += sync_period
+            elif src == "hb":
+                data = hb.data
+                next_hb += hb.period_s
             else:
                 q = node_q[n]
                 k = min((i for i, f in enumerate(q) if f[0] <= t), key=lambda i: (q[i][1], i))
@@ -255,6 +289,10 @@ def simulate(position: np.ndarray, velocity: np.ndarray, segment_ms: np.ndarray,
         stop_detected_at=stop_at,
         nodes=emu,
         records_exact=exact,
+        host_heartbeat=hb,
+        host_died_at=died_at if died_at is not None else (
+            eng.t0 + heartbeat_stops_at if heartbeat_stops_at is not None and eng.t0 is not None else None),
+        last_host_heartbeat=last_hb,
     )
 
 

@@ -9,7 +9,8 @@ the count, enable), written in NMT pre-operational:
 * TPDO1, COB-ID 0x180 + id, on every ``feedback_every``-th SYNC: 0x6041 + 0x20C4:1 + 0x6064;
 * RPDO3/4 and TPDO2–4 disabled.
 
-Then the drive objects (EPOS2.md): heartbeat, mode 7, PVT sub mode −1, buffer warning levels,
+Then the drive objects (EPOS2.md): heartbeat (producer 0x1017, and consumer 0x1016:1 of the
+host's heartbeat, see :class:`HostHeartbeat`), mode 7, PVT sub mode −1, buffer warning levels,
 velocity/acceleration warning levels (0x6081 / 0x6083 = the profile's limits), stop ramps,
 buffer cleared; after NMT start, controlword 0x0006 → 0x000F and buffer access enabled.
 """
@@ -24,6 +25,82 @@ PDO_DISABLED = 0x80000000
 GROUP_COB_ID = 0x200
 RECORD_COB_BASE = 0x300
 FEEDBACK_COB_BASE = 0x180
+HEARTBEAT_COB_BASE = 0x700
+NMT_STATE_OPERATIONAL = 0x05
+
+#: preferred node id of the host's heartbeat (used unless a drive has it)
+HOST_NODE_ID = 0x7F
+#: host heartbeat period when the profile's heartbeat is off, ms
+DEFAULT_HOST_HEARTBEAT_MS = 100
+#: drives' time-out on the host heartbeat, in host periods
+HOST_TIMEOUT_PERIODS = 3
+#: shortest time-out, ms: the host is not real-time (its threads can pause ~100 ms together on
+#: a loaded machine), so the time-out is >= 2.5 x that jitter
+HOST_TIMEOUT_FLOOR_MS = 250
+
+
+def host_node_id(nodes: tuple[int, ...] | list[int]) -> int:
+    """The host's node id for its heartbeat: 0x7F, or the lowest id no drive uses.
+
+    >>> host_node_id(range(1, 37)), host_node_id([1, 2, 127]), host_node_id([3, 127])
+    (127, 3, 1)
+    """
+    used = {int(n) for n in nodes}
+    if HOST_NODE_ID not in used:
+        return HOST_NODE_ID
+    free = [n for n in range(1, 128) if n not in used]
+    if not free:
+        raise ValueError("no free CAN node id left for the host's heartbeat")
+    return free[0]
+
+
+@dataclass(frozen=True)
+class HostHeartbeat:
+    """The host's heartbeat (CiA 301 producer, NMT state operational) and the drives' consumer.
+
+    Every drive's 0x1016:1 = ``(node_id << 16) | timeout_ms``: a drive that hears no host
+    heartbeat for ``timeout_ms`` raises EMCY 0x8130, goes to Fault and stops (quick-stop ramp).
+    """
+
+    node_id: int
+    period_ms: int
+    timeout_ms: int
+
+    @property
+    def cob_id(self) -> int:
+        return HEARTBEAT_COB_BASE + self.node_id
+
+    @property
+    def data(self) -> bytes:
+        return bytes([NMT_STATE_OPERATIONAL])
+
+    @property
+    def period_s(self) -> float:
+        return self.period_ms / 1000.0
+
+    @property
+    def consumer_value(self) -> int:
+        """The 0x1016:1 entry: node id in bits 16–23, time-out (ms) in bits 0–15."""
+        return (self.node_id << 16) | self.timeout_ms
+
+    def consumer_write(self) -> "SdoWrite":
+        return SdoWrite(ob.CONSUMER_HEARTBEAT, 1, self.consumer_value)
+
+
+def host_heartbeat(nodes: tuple[int, ...] | list[int], heartbeat_ms: int) -> HostHeartbeat:
+    """The host heartbeat for a profile: period = the profile's ``can.heartbeat_ms`` (100 ms if
+    off), time-out = 3 periods, at least :data:`HOST_TIMEOUT_FLOOR_MS`.
+
+    >>> host_heartbeat(range(1, 37), 100)
+    HostHeartbeat(node_id=127, period_ms=100, timeout_ms=300)
+    >>> host_heartbeat(range(1, 37), 20).timeout_ms, host_heartbeat(range(1, 37), 0).period_ms
+    (250, 100)
+    """
+    period = int(heartbeat_ms) if heartbeat_ms > 0 else DEFAULT_HOST_HEARTBEAT_MS
+    timeout = max(HOST_TIMEOUT_PERIODS * period, HOST_TIMEOUT_FLOOR_MS)
+    if timeout > 0xFFFF:
+        raise ValueError(f"host heartbeat time-out {timeout} ms does not fit 0x1016:1 (16 bits)")
+    return HostHeartbeat(host_node_id(nodes), period, timeout)
 
 
 @dataclass(frozen=True)
@@ -76,12 +153,14 @@ class DriveSettings:
     stop_deceleration_rpm_s: int
     underflow_level: int = ob.DEFAULT_UNDERFLOW_LEVEL
     overflow_level: int = ob.DEFAULT_OVERFLOW_LEVEL
+    host: HostHeartbeat | None = None  #: the host heartbeat the drive consumes (None: not watched)
 
 
 def drive_writes(s: DriveSettings) -> list[SdoWrite]:
-    """Drive configuration before enabling (mode, sub mode, levels, ramps, buffer cleared)."""
+    """Drive configuration before enabling (heartbeats, mode, sub mode, levels, ramps, buffer cleared)."""
     return [
         SdoWrite(ob.PRODUCER_HEARTBEAT, 0, s.heartbeat_ms),
+        *([s.host.consumer_write()] if s.host is not None else []),
         SdoWrite(ob.MODES_OF_OPERATION, 0, ob.MODE_IPM),
         SdoWrite(ob.IP_SUB_MODE, 0, ob.SUB_MODE_PVT),
         SdoWrite(ob.IP_BUFFER_STATUS, 2, s.underflow_level),
