@@ -246,9 +246,9 @@ def render_table(doc: dict[str, Any]) -> None:
 
 
 def _write_text_atomic(path: Path, text: str) -> None:
-    from snakecli.io.tracker import _atomic_write
+    from snakecli.io.files import atomic_write_text
 
-    _atomic_write(path, text)
+    atomic_write_text(path, text)
 
 
 def register(app: typer.Typer) -> None:

@@ -22,7 +22,7 @@ def _plt():
 
 
 def _save(fig, path: Path) -> Path:
-    from snakecli.io.tracker import output_file
+    from snakecli.io.files import output_file
 
     with output_file(path, "--plot"):
         path.parent.mkdir(parents=True, exist_ok=True)

@@ -36,7 +36,7 @@ def _plane_axes(sim) -> tuple[np.ndarray, np.ndarray, str, str]:
 
 def write_figures(sims: Sequence, labels: Sequence[str], outdir: Path, *, sections: tuple[int, ...] = (2, 5)) -> list[Path]:
     """Write all figures for ``sims`` (core Simulation objects) into ``outdir``; returns the paths."""
-    from snakecli.io.tracker import output_file
+    from snakecli.io.files import output_file
 
     plt = _plt()
     outdir = Path(outdir)

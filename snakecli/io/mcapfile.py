@@ -29,17 +29,12 @@ from mcap.writer import CompressionType, Writer
 
 from snakecli import __version__
 from snakecli.errors import InputError, TrialFormatError
+from snakecli.io.files import umask
 
 FORMAT = "snake/1"
 PROFILE = "snake"
 KINDS = ("plan", "simulation", "stream", "measurement")
 MCAP_MAGIC = b"\x89MCAP0\r\n"
-
-
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
 
 
 def sha256_of(path: str | os.PathLike) -> str:
@@ -112,7 +107,7 @@ class TrialWriter:
         try:
             if atomic:
                 fd, tmp = tempfile.mkstemp(prefix=f".{self.path.name}.", suffix=".part", dir=folder)
-                os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600; give the file the usual mode
+                os.chmod(tmp, 0o666 & ~umask())  # mkstemp makes 0600; give the file the usual mode
                 self._fh = os.fdopen(fd, "wb")
                 self._tmp: Path | None = Path(tmp)
             else:

@@ -24,7 +24,7 @@ import numpy as np
 
 from snakecli.errors import TrialFormatError
 from snakecli.io.mcapfile import TrialWriter, dumps, open_mcap, sha256_of
-from snakecli.io.tracker import output_file
+from snakecli.io.files import output_file
 
 TOPIC = "/tracker/points"
 SCHEMA_NAME = "snake.tracker.Point"

@@ -28,7 +28,7 @@ from snakecli.core.simulation import Simulation
 from snakecli.errors import TrialFormatError
 from snakecli.io.mcapfile import TrialWriter, dumps, open_mcap
 from snakecli.io.schemas import _T, _arr, _obj
-from snakecli.io.tracker import output_file
+from snakecli.io.files import output_file
 
 SIM_TIP = _obj("snake.sim.Tip", {
     "t": _T,

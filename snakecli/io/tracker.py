@@ -28,17 +28,16 @@ Write: :func:`write_csv` (``t_s,x_mm,y_mm,z_mm,status,source_time``) and :func:`
 
 from __future__ import annotations
 
-import contextlib
 import datetime as _dt
 import os
 import re
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from snakecli.errors import InputError, TrackerFormatError
+from snakecli.io.files import atomic_write_text
 
 UNIT_TO_MM = {"mm": 1.0, "cm": 10.0, "m": 1000.0, "in": 25.4}
 _UNIT_WORDS = {"mm": "mm", "millimeter": "mm", "millimeters": "mm", "millimetre": "mm", "millimetres": "mm",
@@ -533,36 +532,6 @@ def _guess_units(pos_mm_or_m: np.ndarray, expected_extent_mm: float | None) -> t
 
 
 # -- writers -------------------------------------------------------------------------------
-@contextlib.contextmanager
-def output_file(path: str | os.PathLike, what: str = "output"):
-    """Turn an OS error while writing ``path`` into one :class:`InputError` line naming the file.
-
-    >>> with output_file("/nonexistent-dir/x.csv", "--csv"):
-    ...     raise FileNotFoundError(2, "No such file or directory")
-    Traceback (most recent call last):
-    snakecli.errors.InputError: --csv /nonexistent-dir/x.csv: cannot write it (No such file or directory); choose a folder you can write to
-    """
-    try:
-        yield
-    except OSError as exc:
-        reason = exc.strerror or exc.__class__.__name__
-        raise InputError(f"{what} {path}: cannot write it ({reason}); choose a folder you can write to") from None
-
-
-def _atomic_write(path: str | os.PathLike, text: str) -> None:
-    p = Path(path)
-    with output_file(p):
-        p.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{p.name}.", suffix=".part", dir=p.parent)
-        try:
-            with os.fdopen(fd, "w", newline="\n") as fh:
-                fh.write(text)
-            os.replace(tmp, p)
-        except BaseException:
-            Path(tmp).unlink(missing_ok=True)
-            raise
-
-
 def write_csv(path: str | os.PathLike, t: np.ndarray, position_mm: np.ndarray, status: list[str] | tuple[str, ...],
               source_time: list | tuple | None = None) -> None:
     """CSV with header ``t_s,x_mm,y_mm,z_mm,status,source_time`` (every row, flags kept)."""
@@ -572,7 +541,7 @@ def write_csv(path: str | os.PathLike, t: np.ndarray, position_mm: np.ndarray, s
         s_txt = str(s).replace(",", " ")
         so_txt = "" if so is None else str(so).replace(",", " ")
         out.append(f"{ti:.6f},{p[0]:.6f},{p[1]:.6f},{p[2]:.6f},{s_txt},{so_txt}")
-    _atomic_write(path, "\n".join(out) + "\n")
+    atomic_write_text(path, "\n".join(out) + "\n")
 
 
 def write_tum(path: str | os.PathLike, t: np.ndarray, position_mm: np.ndarray, ok: np.ndarray | None = None) -> None:
@@ -581,7 +550,7 @@ def write_tum(path: str | os.PathLike, t: np.ndarray, position_mm: np.ndarray, o
     out = ["# t x y z qx qy qz qw"]
     for ti, p in zip(np.asarray(t)[keep], np.asarray(position_mm)[keep] / 1000.0):
         out.append(f"{ti:.6f} {p[0]:.9f} {p[1]:.9f} {p[2]:.9f} 0 0 0 1")
-    _atomic_write(path, "\n".join(out) + "\n")
+    atomic_write_text(path, "\n".join(out) + "\n")
 
 
 def write_export(path: str | os.PathLike, t: np.ndarray, position_mm: np.ndarray, status, source_time=None) -> str:

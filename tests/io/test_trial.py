@@ -142,3 +142,17 @@ def test_crlf_path_is_attached_byte_for_byte_and_hashed(tmp_path, profile):
     lp = read_plan(out)
     assert lp.path_text.encode() == raw
     assert lp.metadata["source_sha256"] == hashlib.sha256(raw).hexdigest()
+
+
+def test_text_outputs_are_atomic_with_the_usual_mode(tmp_path):
+    import os
+    import stat
+
+    from snakecli.io.files import atomic_write_text, umask
+
+    out = tmp_path / "e.csv"
+    atomic_write_text(out, "a\nb\n")
+    assert out.read_bytes() == b"a\nb\n"
+    assert stat.S_IMODE(out.stat().st_mode) == 0o666 & ~umask()
+    assert [p.name for p in tmp_path.iterdir()] == ["e.csv"]
+    assert os.umask(umask()) == umask()  # reading the umask leaves it as it was
