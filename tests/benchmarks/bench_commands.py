@@ -34,10 +34,17 @@ SNAKE = [PY, "-m", "snakecli.cli.app"]
 REFERENCE = [PY, str(ROOT / "tests" / "benchmarks" / "reference.py")]
 
 
+#: The children's environment: Python's bytecode cache on, as in an installed package (pip writes
+#: the .pyc files when it installs). A shell with PYTHONDONTWRITEBYTECODE set (this machine's is)
+#: would otherwise compile every one of our modules from source in every run: 0.06-0.08 s a
+#: command that no installed copy pays. The warm-up run of each command writes the cache.
+CHILD_ENV = {k: v for k, v in os.environ.items() if k != "PYTHONDONTWRITEBYTECODE"}
+
+
 def run_once(cmd: list[str]) -> tuple[float, float, float]:
     """Wall s, CPU s (user + system) and peak RSS MiB of one process."""
     t0 = time.perf_counter()
-    p = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, cwd=ROOT)
+    p = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, cwd=ROOT, env=CHILD_ENV)
     _pid, status, ru = os.wait4(p.pid, 0)
     wall = time.perf_counter() - t0
     p.returncode = os.waitstatus_to_exitcode(status)
