@@ -18,6 +18,7 @@ from snakecli.core.cables import CableModel
 from snakecli.core.ik import DLSSolver
 from snakecli.core.kinematics import forward_kinematics, velocity_jacobian
 from snakecli.errors import SimulationError, Unreachable
+from tests.core.test_simulator import square_plan  # noqa: F401 (fixture)
 
 numba = pytest.importorskip("numba")
 pytestmark = pytest.mark.skipif(os.environ.get(kernels.DISABLE, "") not in ("", "0"), reason="kernels turned off")
@@ -106,6 +107,67 @@ def test_the_cable_inverse_is_the_numpy_one(robot, rng):
     for c in (True, False):
         with pytest.raises(SimulationError, match="section 4: the cable lengths at sample 7 fit no joint angles"):
             joints_from_cables(model, L, compiled=c)
+
+
+def _array_form_inverse():
+    """The array form of the cable inverse kernel (``array_cable_inverse``), compiled here."""
+    from tests.core import array_cable_inverse as mod
+
+    if not hasattr(mod.invert, "py_func"):
+        for name in ("_parts", "_dot9", "_solve2", "invert"):
+            setattr(mod, name, numba.njit(cache=False, error_model="numpy")(getattr(mod, name)))
+    return mod.invert
+
+
+def _inverse_outputs(fn, model, L, Ld, Ldd, want_rate, want_acc):
+    M, n = L.shape[0], model.geometry.sections
+    out = (np.empty((M, 2 * n)), np.zeros((M, 2 * n)), np.zeros((M, 2 * n)), np.zeros(n), np.zeros(n, dtype=np.int64),
+           np.zeros(n, dtype=np.bool_))
+    WT = np.ascontiguousarray(np.swapaxes(model.crossing_matrices, 1, 2))
+    fn(L, Ld, Ldd, WT, model.crossing_constants, model.fixed_lengths, 1e-13, 25, want_rate, want_acc, *out)
+    return out
+
+
+def test_the_cable_inverse_kernel_is_its_array_form_bit_for_bit(robot, square_plan):
+    """The kernel keeps its values in registers; its oracle is the same kernel with scratch arrays
+    (the form it replaced): every output the same bits, signed zeros included — the square's
+    playback at rest at both ends, a trajectory through the straight pose, rates of -0.0, a sample
+    of no pose and non-finite lengths, with and without rates and accelerations."""
+    from snakecli.core.actuators import cable_from_counts, counts_to_mm
+    from snakecli.core.pvt import pvt_playback
+
+    fast, oracle = kernels.compiled("cable_inverse", "invert"), _array_form_inverse()
+    assert fast is not None, kernels.status()
+    act, model = robot.actuation, CableModel.of(robot.geometry, robot.cables)
+    seg = np.asarray(square_plan.segment_ms, dtype=np.int64)
+    t_rec = np.concatenate([[0.0], np.cumsum(seg[:-1]) / 1000.0])
+    pb = pvt_playback(t_rec, square_plan.motor_position, square_plan.motor_velocity, act.counts_per_turn)
+    sq = (cable_from_counts(pb.position, model.straight_lengths, act), counts_to_mm(pb.velocity, act),
+          counts_to_mm(pb.acceleration, act))
+    assert not sq[1][0].any() and not sq[1][-1].any()  # at rest at both ends
+    rng = np.random.default_rng(5)
+    th = np.cumsum(rng.normal(0, 0.004, (400, 24)), axis=0)
+    th[:40] = 0.0  # the straight pose, exactly
+    th -= th[200]  # and through it again
+    L, Ld = model.lengths_and_rates(th, np.gradient(th, axis=0) * 1000.0)
+    Ld[:40] = -0.0
+    Ldd = rng.normal(0, 0.01, L.shape)
+    Ldd[:20] = 0.0
+    bad = L.copy()
+    bad[150, 11] += 3.0  # no pose fits this one
+    bad[260, 20] = np.nan
+    cases = [sq, (L, Ld, Ldd), (bad, Ld, Ldd)]
+    for L_, Ld_, Ldd_ in cases:
+        L_, Ld_, Ldd_ = (np.ascontiguousarray(x, dtype=float) for x in (L_, Ld_, Ldd_))
+        for want_rate, want_acc in ((True, True), (True, False), (False, False)):
+            a = _inverse_outputs(fast, model, L_, Ld_, Ldd_, want_rate, want_acc)
+            b = _inverse_outputs(oracle, model, L_, Ld_, Ldd_, want_rate, want_acc)
+            for x, y in zip(a, b):  # the same bits; a NaN is a NaN (its sign bit is no result)
+                assert x.dtype == y.dtype and np.array_equal(np.isnan(x), np.isnan(y))
+                keep = ~np.isnan(x)
+                assert np.array_equal(x[keep].view(np.uint8), y[keep].view(np.uint8))
+    a = _inverse_outputs(fast, model, *[np.ascontiguousarray(x, dtype=float) for x in cases[2]], True, True)
+    assert np.isnan(a[3][6]) and a[4][6] == 260 and a[3][3] > 1.0 and a[4][3] == 150  # the failures are seen
 
 
 def test_the_tip_motion_is_the_numpy_one(robot, rng):
