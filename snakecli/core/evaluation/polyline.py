@@ -166,7 +166,7 @@ def _blocks(D: np.ndarray, seg_len: np.ndarray) -> np.ndarray:
     return np.array(starts)
 
 
-def point_to_polyline(points: np.ndarray, polyline: np.ndarray) -> ClosestPoints:
+def point_to_polyline(points: np.ndarray, polyline: np.ndarray, *, compiled: bool | None = None) -> ClosestPoints:
     """Closest points on ``polyline`` (M, D), M >= 1, for ``points`` (N, D); D = 2 or 3, mm.
 
     Zero-length segments are allowed (their start vertex is used). Exact, and the same answer as
@@ -177,6 +177,10 @@ def point_to_polyline(points: np.ndarray, polyline: np.ndarray) -> ClosestPoints
     sphere comes within d can hold a closer point, and only they are searched. For a path of S
     segments that is O(N·√S), not O(N·S) (the square with its sampled curved lead-in: 1,004
     segments, 37 blocks, ~3 searched per point). Work is done in row blocks so memory stays bounded.
+
+    ``compiled``: point by point in a compiled kernel (the same answer bit for bit; the previous
+    point's segment gives the first distance) where numba runs already (None), wherever it works
+    (True), or never (False: this numpy search).
     """
     P = np.asarray(points, dtype=float)
     V, A, D, inv, seg_len, cum = _prepare(polyline)
@@ -194,6 +198,12 @@ def point_to_polyline(points: np.ndarray, polyline: np.ndarray) -> ClosestPoints
     radius = np.maximum.reduceat(np.maximum(np.linalg.norm(A - centre[owner], axis=1),
                                             np.linalg.norm(V[1:] - centre[owner], axis=1)), first)
     n = P.shape[0]
+    fn = _compiled_search(P, V, compiled)
+    if fn is not None:  # point by point in the compiled kernel: the same segments, u and distances
+        seg, u, d2 = np.empty(n, dtype=np.int64), np.empty(n), np.empty(n)
+        fn(np.ascontiguousarray(P), A, D, inv, first.astype(np.int64), count.astype(np.int64), centre, radius, seg, u, d2)
+        return ClosestPoints(distance=np.sqrt(d2), point=A[seg] + u[:, None] * D[seg], segment=seg,
+                             arc_length=cum[seg] + u * seg_len[seg])
     dist = np.empty(n)
     closest = np.empty_like(P)
     seg = np.empty(n, dtype=np.int64)
@@ -226,6 +236,20 @@ def point_to_polyline(points: np.ndarray, polyline: np.ndarray) -> ClosestPoints
         closest[lo:hi] = A[k] + uk[:, None] * D[k]
         arc[lo:hi] = cum[k] + uk * seg_len[k]
     return ClosestPoints(distance=dist, point=closest, segment=seg, arc_length=arc)
+
+
+def _compiled_search(P: np.ndarray, V: np.ndarray, compiled: bool | None):
+    """The compiled closest-segment search (:mod:`snakecli.core.kernels.polyline`) for 3-D, finite
+    points and path: ``compiled`` None where numba runs in this process already (``simulate``'s
+    cable inverse started it; starting it for the search alone costs more than the search), True
+    wherever numba works, False never; else None."""
+    from snakecli.core import kernels
+
+    if compiled is False or P.ndim != 2 or P.shape[1] != 3 or (compiled is None and not kernels.worth(0.0)):
+        return None
+    if not (np.isfinite(P).all() and np.isfinite(V).all()):
+        return None
+    return kernels.compiled("polyline", "closest")
 
 
 def _expand(first: np.ndarray, count: np.ndarray) -> np.ndarray:
