@@ -79,3 +79,24 @@ def test_numba_starts_without_importing_scipy_linalg():
     mods = imported_after(code)
     if "numba" in mods:
         assert "scipy.linalg" not in mods and "scipy.linalg.cython_blas" in mods
+
+
+def test_the_cli_shortens_openblas_idle_spin_before_numpy_loads():
+    """``snake`` sets OPENBLAS_THREAD_TIMEOUT (the idle threads' spin, 2^n cycles) before numpy loads
+    its OpenBLAS, unless the environment has one; the threads stay, and so do the results: a
+    threaded dot product of 3 M numbers is the same bits with the default spin and the short one."""
+    import os
+
+    env = {k: v for k, v in os.environ.items() if k != "OPENBLAS_THREAD_TIMEOUT"}
+
+    def out(code: str, **extra: str) -> str:
+        r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env={**env, **extra})
+        assert r.returncode == 0, r.stderr
+        return r.stdout.strip()
+
+    probe = "import os, sys, snakecli.cli.app; print(os.environ['OPENBLAS_THREAD_TIMEOUT'], 'numpy' in sys.modules)"
+    assert out(probe) == "18 False"
+    assert out(probe, OPENBLAS_THREAD_TIMEOUT="25") == "25 False"
+    dot = ("import numpy as np; x = np.random.default_rng(0).normal(size=3_000_000); "
+           "print(np.dot(x, x).hex(), np.dot(x[::2], x[1::2]).hex())")
+    assert out("import snakecli.cli.app\n" + dot) == out(dot)

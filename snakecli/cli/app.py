@@ -7,8 +7,16 @@ matplotlib) are imported inside the command bodies so that ``snake --help`` stay
 
 from __future__ import annotations
 
+import os
 import sys
 from typing import Annotated, Optional
+
+# OpenBLAS (numpy's, scipy's) keeps its idle threads spinning for 2^28 cycles (≈ 0.1 s) after each
+# threaded call: ≈ 0.2 s of CPU a `snake simulate` for a dozen large dot products. 2^18 cycles
+# (≈ 0.1 ms) still bridges the calls of one LAPACK factorisation; the threads and the results are
+# the same (README, "Speed"). Read when the library loads, so set before numpy is imported; a
+# value in the environment wins.
+os.environ.setdefault("OPENBLAS_THREAD_TIMEOUT", "18")
 
 import typer
 
