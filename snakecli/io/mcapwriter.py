@@ -16,9 +16,11 @@ message indexes), which are packed here with one ``struct`` call each. What is d
   section ahead of any chunk.
 * zstd at ``compression_level`` (1 by default: faster than the library's 3 and, on these
   JSON numbers, no larger).
-* ``background=True``: a finished chunk is compressed and written by one worker thread while
-  the caller encodes the next (zstd, CRC and file writes release the GIL), at most
-  ``MAX_PENDING`` chunks in flight, so memory stays bounded by a few chunks.
+* ``background=True``: a finished chunk is compressed by one worker thread while the caller
+  encodes the next (zstd and the CRC release the GIL), at most ``MAX_PENDING`` chunks in flight,
+  so memory stays bounded by a few chunks. The worker does nothing else: each time it needs the
+  GIL back it waits for the caller's switch interval (5 ms), so the records and the file writes
+  are the caller's, in the order the chunks were finished (the same bytes as without the thread).
 """
 
 from __future__ import annotations
@@ -86,7 +88,8 @@ class McapWriter:
             self._zstd = zstandard.ZstdCompressor(level=compression_level)
         self._per_topic = per_topic
         self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="mcap-chunks") if background else None
-        self._pending: list[Future] = []
+        #: chunks being compressed: (chunk, its records, the worker's future of (data, CRC))
+        self._pending: list[tuple[_Chunk, bytes, Future]] = []
         self._schemas: OrderedDict[int, Schema] = OrderedDict()
         self._channels: OrderedDict[int, Channel] = OrderedDict()
         self._chunks: dict[int, _Chunk] = {}  # per channel (per_topic) or the one shared chunk under key 0
@@ -266,20 +269,33 @@ class McapWriter:
             return
         del self._chunks[key]
         self._stats.chunk_count += 1
-        if self._pool is None:
-            self._emit(ch)
-            return
-        self._pending.append(self._pool.submit(self._emit, ch))
-        while len(self._pending) > MAX_PENDING:
-            self._pending.pop(0).result()
-
-    def _emit(self, ch: _Chunk) -> None:
-        """Compress and write one chunk and its message indexes (in order: one worker at most)."""
         raw = b"".join(ch.parts)
         ch.parts = []
-        data = raw if self._level is None else self._zstd.compress(raw)
+        if self._pool is None:
+            self._emit(ch, raw, *self._compress(raw))
+            return
+        # the worker only compresses (and takes the CRC): two calls that release the GIL, nothing
+        # else that needs it back, so it keeps up with a caller that holds the GIL while it encodes;
+        # the records are written here, in the order the chunks were finished
+        self._pending.append((ch, raw, self._pool.submit(self._compress, raw)))
+        self._write_ready(MAX_PENDING)
+
+    def _compress(self, raw: bytes) -> tuple[bytes, int]:
+        """The chunk's data as stored (zstd, or as it is) and the CRC-32 of its records."""
+        return (raw if self._level is None else self._zstd.compress(raw)), zlib.crc32(raw)
+
+    def _write_ready(self, keep: int) -> None:
+        """Write the finished chunks whose compression is done, oldest first; wait for the oldest
+        while more than ``keep`` are in flight."""
+        pending = self._pending
+        while pending and (len(pending) > keep or pending[0][2].done()):
+            ch, raw, fut = pending.pop(0)
+            self._emit(ch, raw, *fut.result())
+
+    def _emit(self, ch: _Chunk, raw: bytes, data: bytes, crc: int) -> None:
+        """Write one chunk (``data``: its records ``raw`` compressed, ``crc``: their CRC-32) and its message indexes."""
         chunk = Chunk(compression="" if self._level is None else "zstd", data=data, message_start_time=ch.start,
-                      message_end_time=ch.end, uncompressed_crc=zlib.crc32(raw), uncompressed_size=len(raw))
+                      message_end_time=ch.end, uncompressed_crc=crc, uncompressed_size=len(raw))
         b = RecordBuilder()
         chunk.write(b)
         rec = b.end()
@@ -304,9 +320,8 @@ class McapWriter:
             compressed_size=len(data), uncompressed_size=len(raw)))
 
     def _drain(self) -> None:
-        """Wait until every finished chunk is written (before a record outside chunks)."""
-        while self._pending:
-            self._pending.pop(0).result()
+        """Write every finished chunk (before a record outside chunks)."""
+        self._write_ready(0)
 
     def flush(self) -> None:
         """Finish the chunks in progress and write them out (a reader of a growing file sees them)."""
