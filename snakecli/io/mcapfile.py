@@ -150,6 +150,9 @@ class TrialWriter:
         self._seq: dict[str, int] = {}
         self._extra_meta: list[tuple[str, dict[str, str]]] = []
         self._finished = False
+        #: topics a child process writes (:meth:`fork`), and, in such a child, the only topics it may write
+        self._forked: dict[str, Any] = {}
+        self._only: set[str] | None = None
 
     # -- building -------------------------------------------------------------------------
     def add_topic(self, topic: str, schema_name: str, schema: Mapping[str, Any]) -> int:
@@ -167,21 +170,61 @@ class TrialWriter:
     def write(self, topic: str, t: float, msg: Mapping[str, Any], *, log_time_ns: int | None = None) -> None:
         """Write one message. ``log_time`` defaults to ``t`` in integer nanoseconds."""
         ns = int(round(t * 1e9)) if log_time_ns is None else int(log_time_ns)
+        self._mine(topic)
         seq = self._seq[topic]
         self._seq[topic] = seq + 1
         self._writer.add_message(self._channels[topic], log_time=ns, data=dumps(msg), publish_time=ns, sequence=seq)
 
     def write_raw(self, topic: str, log_time_ns: int, data: bytes) -> None:
         """Write pre-encoded JSON bytes (hot loops that build many messages)."""
+        self._mine(topic)
         seq = self._seq[topic]
         self._seq[topic] = seq + 1
         self._writer.add_message(self._channels[topic], log_time=log_time_ns, data=data, publish_time=log_time_ns, sequence=seq)
 
     def write_raw_many(self, topic: str, log_times_ns: list[int], datas: list[bytes]) -> None:
         """Many pre-encoded messages of one topic at once (log time = publish time)."""
+        self._mine(topic)
         seq = self._seq[topic]
         self._seq[topic] = seq + len(datas)
         self._writer.add_messages(self._channels[topic], log_times_ns, datas, seq)
+
+    def _mine(self, topic: str) -> None:
+        if topic in self._forked or (self._only is not None and topic not in self._only):
+            raise RuntimeError(f"{topic} is written by another process of this file")
+
+    def fork(self, topics: tuple[str, ...], fill, *, worth: bool = True) -> bool:
+        """Let a child process write ``topics`` (registered, none written yet) by ``fill(self)``
+        while the caller goes on with the others (:mod:`snakecli.io.mcapfork`); joined when the
+        file is finished. Where that is not possible, or not ``worth`` it, ``fill`` runs here and
+        now. Returns whether a child writes them."""
+        from snakecli.io import mcapfork
+
+        if not (worth and self.atomic and mcapfork.available()) or self._only is not None:
+            fill(self)
+            return False
+        self._writer._drain()  # no chunk of the worker thread in flight across the fork
+        self._fh.flush()
+        child = mcapfork.Child(tuple(topics), self.path.parent)
+        for topic in topics:
+            self._forked[topic] = child  # known before it starts: an error from here on stops it
+        child.start(self, fill)
+        return True
+
+    def _join_children(self, success: bool) -> None:
+        children = list(dict.fromkeys(self._forked.values()))
+        self._forked = {}
+        error: BaseException | None = None
+        for child in children:
+            if success and error is None:
+                try:
+                    child.join(self._writer)
+                except BaseException as exc:  # noqa: BLE001 - raised below, once every child is gone
+                    error = exc
+            else:
+                child.cancel()
+        if error is not None:
+            raise error
 
     def attach(self, name: str, media_type: str, data: bytes) -> None:
         """Attach ``data``; its SHA-256 goes into the ``snake`` record's ``attachments_sha256``."""
@@ -204,6 +247,8 @@ class TrialWriter:
             return
         self._finished = True
         try:
+            if self._forked:
+                self._join_children(success)
             self._writer.add_metadata("snake", self._meta)
             for name, rec in self._extra_meta:
                 self._writer.add_metadata(name, rec)

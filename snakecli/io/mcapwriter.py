@@ -330,6 +330,39 @@ class McapWriter:
         self._drain()
         self._stream.flush()
 
+    # -- chunks written elsewhere (snakecli.io.mcapfork) ---------------------------------------
+    def chunk_records(self) -> tuple[list[ChunkIndex], Statistics]:
+        """Finish every chunk and write it out; the chunk indexes (offsets from the start of this
+        writer's stream) and the statistics of what was written. For a writer of chunks only
+        (no :meth:`start`, no :meth:`finish`) whose records another writer adopts."""
+        self.flush()
+        return list(self._chunk_indexes), self._stats
+
+    def adopt(self, stream: IO[bytes], size: int, chunk_indexes: list[ChunkIndex], stats: Statistics) -> None:
+        """Copy ``size`` bytes of chunk records (and their message indexes) from ``stream`` (read
+        from where it is) into this file, with their ``chunk_indexes`` and ``stats`` (as
+        :meth:`chunk_records` gives them: offsets from their own stream's start)."""
+        self._drain()
+        base = self._offset
+        left = size
+        while left > 0:
+            piece = stream.read(min(left, 1 << 20))
+            if not piece:
+                raise OSError(f"the chunk records end {left} bytes early")
+            self._write(piece)
+            left -= len(piece)
+        for ci in chunk_indexes:
+            ci.chunk_start_offset += base
+            ci.message_index_offsets = {cid: off + base for cid, off in ci.message_index_offsets.items()}
+            self._chunk_indexes.append(ci)
+        self._stats.chunk_count += stats.chunk_count
+        if stats.message_count:
+            self._count(next(iter(stats.channel_message_counts)), stats.message_start_time, stats.message_end_time, 0)
+            self._stats.message_count += stats.message_count
+            counts = self._stats.channel_message_counts
+            for cid, n in stats.channel_message_counts.items():
+                counts[cid] = counts.get(cid, 0) + n
+
     # -- outside chunks -----------------------------------------------------------------------
     def add_attachment(self, create_time: int, log_time: int, name: str, media_type: str, data: bytes) -> None:
         att = Attachment(create_time=create_time, log_time=log_time, name=name, media_type=media_type, data=data)

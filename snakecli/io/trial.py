@@ -126,44 +126,72 @@ def write_plan(plan: Plan, profile: Profile, path_text: str, path_name: str, out
         if tf:
             w.add_topic("/tf", "foxglove.FrameTransforms", schemas.FOXGLOVE_FRAME_TRANSFORMS)
         w.write("/plan/path", 0.0, _scene_path(plan.waypoints))
-        for lo in range(0, plan.samples, BLOCK):
-            _write_block(w, plan, slice(lo, min(lo + BLOCK, plan.samples)))
-        if tf:
-            _write_tf(w, plan, profile.robot.geometry, every(plan.samples, k_tf))
+        blocks = [slice(lo, min(lo + BLOCK, plan.samples)) for lo in range(0, plan.samples, BLOCK)]
+        tf_idx = every(plan.samples, k_tf) if tf else None
+
+        def child_topics(cw: TrialWriter) -> None:  # a child process's share, when there is one
+            for sl in blocks:
+                _write_block(cw, plan, sl, ("/plan/cables",), check=False)
+            if tf_idx is not None:
+                _write_tf(cw, plan, profile.robot.geometry, tf_idx)
+
+        # the cables and /tf (about half of the encoding) by a child process, the rest here
+        w.fork(("/plan/cables", "/tf") if tf else ("/plan/cables",), child_topics,
+               worth=plan.samples >= FORK_MIN_SAMPLES)
+        for sl in blocks:
+            _write_block(w, plan, sl, ("/plan/task", "/plan/joints", "/plan/motors"))
     return out
 
 
-def _write_block(w: TrialWriter, plan: Plan, sl: slice) -> None:
-    """The four /plan topics of samples ``sl``: rounded to keep sub-nanometre detail (smaller files)."""
+#: a plan this long has its cables and /tf encoded by a child process (``TrialWriter.fork``): the
+#: fork and the copy back cost a few ms
+FORK_MIN_SAMPLES = 2048
+
+
+def _write_block(w: TrialWriter, plan: Plan, sl: slice, topics: tuple[str, ...] = PLAN_TOPICS, *,
+                 check: bool = True) -> None:
+    """The ``topics`` (of the four /plan ones) of samples ``sl``, rounded to keep sub-nanometre
+    detail (smaller files). ``check``: refuse a block with a non-finite number in any of the four
+    (whichever topics are written here), so every process of a file refuses the same block."""
     t = plan.t[sl]
     tl = t.tolist()
     ns = np.rint(t * 1e9).astype(np.int64).tolist()
-    pos, vel, acc = (np.round(a[sl], 9) for a in (plan.position, plan.velocity, plan.acceleration))
-    ori = np.round(plan.orientation[sl], 12)
-    ang, jvel = np.round(plan.joint_angle[sl], 12), np.round(plan.joint_velocity[sl], 12)
-    L, dL, Lv = np.round(plan.cable_length[sl], 9), np.round(plan.cable_change[sl], 12), np.round(plan.cable_velocity[sl], 12)
-    qc, rpm = np.ascontiguousarray(plan.motor_position[sl]), np.ascontiguousarray(plan.motor_velocity[sl])
-    seg, sms, res = plan.segment[sl].tolist(), plan.segment_ms[sl].tolist(), plan.ik_residual[sl].tolist()
-    nodes = np.ascontiguousarray(plan.nodes)
-    lead = bool(plan.lead_in)
-    for name, a in (("position", pos), ("velocity", vel), ("acceleration", acc), ("orientation", ori),
-                    ("joint angle", ang), ("joint velocity", jvel), ("cable length", L), ("cable change", dL),
-                    ("cable velocity", Lv)):
-        if not np.isfinite(a).all():  # JSON has no NaN: never write a trial that cannot be read back
-            k = int(np.nonzero(~np.isfinite(a).all(axis=1))[0][0]) + (sl.start or 0)
-            raise ValueError(f"sample {k}: the plan's {name} is not finite")
-    task, joints, cables, motors = [], [], [], []
-    for k in range(len(tl)):
-        tk = tl[k]
-        task.append(dumps({"t": tk, "position": pos[k], "velocity": vel[k], "acceleration": acc[k],
-                           "orientation": ori[k], "segment": seg[k], "lead_in": lead and seg[k] == 0,
-                           "ik_residual_mm": res[k]}))
-        joints.append(dumps({"t": tk, "angle": ang[k], "velocity": jvel[k]}))
-        cables.append(dumps({"t": tk, "length": L[k], "change": dL[k], "velocity": Lv[k]}))
-        motors.append(dumps({"t": tk, "node": nodes, "position": qc[k], "velocity": rpm[k], "segment_ms": sms[k]}))
-    for topic, datas in (("/plan/task", task), ("/plan/joints", joints), ("/plan/cables", cables),
-                         ("/plan/motors", motors)):
-        w.write_raw_many(topic, ns, datas)
+    digits = {"position": 9, "velocity": 9, "acceleration": 9, "orientation": 12, "joint angle": 12,
+              "joint velocity": 12, "cable length": 9, "cable change": 12, "cable velocity": 12}
+    wanted = set(digits) if check else set()
+    if "/plan/task" in topics:
+        wanted |= {"position", "velocity", "acceleration", "orientation"}
+    if "/plan/joints" in topics:
+        wanted |= {"joint angle", "joint velocity"}
+    if "/plan/cables" in topics:
+        wanted |= {"cable length", "cable change", "cable velocity"}
+    r = {name: np.round(getattr(plan, name.replace(" ", "_"))[sl], d) for name, d in digits.items() if name in wanted}
+    if check:
+        for name, a in r.items():
+            if not np.isfinite(a).all():  # JSON has no NaN: never write a trial that cannot be read back
+                k = int(np.nonzero(~np.isfinite(a).all(axis=1))[0][0]) + (sl.start or 0)
+                raise ValueError(f"sample {k}: the plan's {name} is not finite")
+    n = len(tl)
+    if "/plan/task" in topics:
+        pos, vel, acc, ori = r["position"], r["velocity"], r["acceleration"], r["orientation"]
+        seg, res = plan.segment[sl].tolist(), plan.ik_residual[sl].tolist()
+        lead = bool(plan.lead_in)
+        w.write_raw_many("/plan/task", ns, [
+            dumps({"t": tl[k], "position": pos[k], "velocity": vel[k], "acceleration": acc[k], "orientation": ori[k],
+                   "segment": seg[k], "lead_in": lead and seg[k] == 0, "ik_residual_mm": res[k]}) for k in range(n)])
+    if "/plan/joints" in topics:
+        ang, jvel = r["joint angle"], r["joint velocity"]
+        w.write_raw_many("/plan/joints", ns, [dumps({"t": tl[k], "angle": ang[k], "velocity": jvel[k]}) for k in range(n)])
+    if "/plan/cables" in topics:
+        L, dL, Lv = r["cable length"], r["cable change"], r["cable velocity"]
+        w.write_raw_many("/plan/cables", ns, [dumps({"t": tl[k], "length": L[k], "change": dL[k], "velocity": Lv[k]})
+                                              for k in range(n)])
+    if "/plan/motors" in topics:
+        qc, rpm = np.ascontiguousarray(plan.motor_position[sl]), np.ascontiguousarray(plan.motor_velocity[sl])
+        sms = plan.segment_ms[sl].tolist()
+        nodes = np.ascontiguousarray(plan.nodes)
+        w.write_raw_many("/plan/motors", ns, [dumps({"t": tl[k], "node": nodes, "position": qc[k], "velocity": rpm[k],
+                                                     "segment_ms": sms[k]}) for k in range(n)])
 
 
 def _write_tf(w: TrialWriter, plan: Plan, geometry, idx: np.ndarray) -> None:

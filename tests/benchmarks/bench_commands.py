@@ -12,7 +12,8 @@ speed drifts). The cases and the targets of the README:
 * ``simulate``: ``snake simulate`` of the square planned with the defaults (≤ 3 ×, ≤ 300 MiB);
 * ``measure``: ``snake measure simulate`` of that simulation (≤ 1.5 ×);
 * ``plan1``: ``snake plan … --control-period 0.001`` (peak ≤ 400 MiB), and in this process the
-  time ``write_plan`` takes for that trial (the file written at ≥ 50 MB/s);
+  time ``write_plan`` takes for that trial (the file written at ≥ 50 MB/s; its CPU counts the
+  child process that encodes the cables and /tf);
 * ``evaluate``: ``snake evaluate`` of 96 simulated recordings against one of 1 (≤ 40 ms per recording
   beyond the first).
 """
@@ -147,11 +148,16 @@ def write_speed(d: Path, square: str) -> None:
     spec, text = read_path(square)
     plan = plan_two_level(prof.robot, spec)
     times, cpus = [], []
+
+    def cpu() -> float:  # this process and its finished children (write_plan's child process: snakecli.io.mcapfork)
+        t = os.times()
+        return t.user + t.system + t.children_user + t.children_system
+
     for _ in range(3):
-        t0, c0 = time.perf_counter(), time.process_time()
+        t0, c0 = time.perf_counter(), cpu()
         write_plan(plan, prof, text, square, d / "w1.mcap")
         times.append(time.perf_counter() - t0)
-        cpus.append(time.process_time() - c0)
+        cpus.append(cpu() - c0)
     size = (d / "w1.mcap").stat().st_size / 1e6
     w, c = statistics.median(times), statistics.median(cpus)
     print(f"{'':9s} write_plan at T = 1 ms: {plan.samples} samples, {size:.1f} MB in {w:.2f} s wall ({size / w:.0f} MB/s), "
