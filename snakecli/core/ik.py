@@ -314,6 +314,180 @@ class DLSSolver:
                 self.last_weights = w
         return theta, s.max_iterations, ep2, er2, False, frozen
 
+    # -- a whole trajectory ------------------------------------------------------------------
+    def track(self, theta0: np.ndarray, targets: np.ndarray, rotations: np.ndarray, *, extrapolation: float,
+              what: Callable[[int], str], progress: Callable[[int, int], None] | None = None
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Solve sample k of ``targets`` (N, 3) mm / ``rotations`` (N, 3, 3) from θₖ₋₁ + c·(θₖ₋₁ − θₖ₋₂)
+        (c = ``extrapolation``, clamped to the limits; from ``theta0`` for k < 2), as many
+        :meth:`solve` calls do, with the same numbers. Returns θ (N, 2n), the weights W each solve
+        used (N, 2n), the position residuals (N,) mm and the iterations (N,). Raises
+        :class:`Unreachable` with ``sample`` = k and the message of ``what(k)``.
+
+        On the numpy path the per-solve set-up of :meth:`solve` is done once for the whole
+        trajectory (operands bound to locals, buffers reused): ~10 µs a sample less, a tenth of it."""
+        N = targets.shape[0]
+        n2 = self.base_w.shape[0]
+        thetas = np.empty((N, n2))
+        weights = np.empty((N, n2))
+        residual = np.empty(N)
+        iters = np.empty(N, dtype=np.int64)
+        every = max(1, N // 100)
+        if self._kernel is not None:
+            self._track_each(theta0, targets, rotations, extrapolation, what, progress, every,
+                             thetas, weights, residual, iters)
+        else:
+            self._track_numpy(theta0, targets, rotations, extrapolation, what, progress, every,
+                              thetas, weights, residual, iters)
+        return thetas, weights, residual, iters
+
+    def _track_each(self, theta0, targets, rotations, c, what, progress, every, thetas, weights, residual, iters):
+        """:meth:`track` by one :meth:`solve` a sample (the compiled kernel's path)."""
+        N = targets.shape[0]
+        lim = self.limit
+        theta = np.array(theta0, dtype=float)
+        guess = np.empty_like(theta)
+        for k in range(N):
+            if k >= 2:
+                np.subtract(theta, thetas[k - 2], out=guess)
+                np.multiply(guess, c, out=guess)
+                np.add(guess, theta, out=guess)
+                np.clip(guess, -lim, lim, out=guess)
+                start = guess
+            else:
+                start = theta
+            try:
+                theta, st = self.solve(start, targets[k], rotations[k], what=lambda k=k: what(k))
+            except Unreachable as exc:
+                exc.sample = k
+                raise
+            thetas[k] = theta
+            weights[k] = self.last_weights
+            residual[k] = st.position_error
+            iters[k] = st.iterations
+            if progress is not None and (k % every == 0 or k == N - 1):
+                progress(k + 1, N)
+
+    def _track_numpy(self, theta0, targets, rotations, c, what, progress, every, thetas, weights, residual, iters):
+        """:meth:`track` on the numpy loop: the arithmetic of :meth:`weights`, :meth:`_aim` and
+        :meth:`_solve_numpy`, call for call, with the set-up hoisted out of the samples."""
+        self._setup_numpy()
+        s = self.settings
+        N = targets.shape[0]
+        n2 = self.base_w.shape[0]
+        lim = self.limit
+        tp2 = s.position_tolerance ** 2
+        tr2 = s.orientation_tolerance ** 2
+        ell2 = s.orientation_scale ** 2
+        max_it = s.max_iterations
+        chain = self.chain
+        update, update_jac, J = chain.update_fk, chain.update_jac, chain.J
+        K, e0, block = self._K, self._e0, chain.tip_block
+        e0_p = e0[3:]
+        K_rot, rot_err = self._K_rot, self._rot_err
+        K_rot_shape = K_rot.shape
+        Jsw, sw, JW, Dk, Dk_diag = self._Jsw, self._sqrt_w, self._JW, self._Dk, self._Dk_diag
+        damp0, base_w = self._damp, self.base_w
+        theta_prev = self._theta_prev
+        ddot, dsyrk, dgemv, idamax, dposv = self._blas
+        multiply, copyto, add, subtract, divide = np.multiply, np.copyto, np.add, np.subtract, np.divide
+        maximum, minimum, absolute, sqrt, greater_equal, dot = (np.maximum, np.minimum, np.absolute, np.sqrt,
+                                                                 np.greater_equal, np.dot)
+        inf = math.inf
+        rot9 = np.asarray(rotations, dtype=float).reshape(N, 9)
+        tgt = np.asarray(targets, dtype=float)
+        L2 = lim * lim
+        L2x2 = 2.0 * L2
+        prev_grad = self._prev_grad
+        theta = np.array(theta0, dtype=float)
+        guess = np.empty(n2)
+        for k in range(N):
+            if k >= 2:  # θₖ₋₁ + c·(θₖ₋₁ − θₖ₋₂), clamped (np.clip is max then min)
+                subtract(theta, thetas[k - 2], guess)
+                multiply(guess, c, guess)
+                add(guess, theta, guess)
+                maximum(guess, -lim, guess)
+                minimum(guess, lim, guess)
+                theta = guess.copy()
+            else:
+                theta = theta.copy()
+            # the Chan–Dubey weights (:meth:`weights`)
+            d = multiply(theta, theta)
+            subtract(L2, d, d)
+            multiply(d, d, d)
+            maximum(d, 2.5e-301, d)
+            g = absolute(theta)
+            multiply(g, L2x2, g)
+            divide(g, d, g)
+            toward = greater_equal(g, prev_grad)
+            prev_grad = g
+            multiply(g, toward, d)
+            add(d, 1.0, d)
+            w = divide(base_w, d, d)
+            frozen = None
+            # the target (:meth:`_aim`)
+            copyto(K_rot, dot(rot9[k], rot_err).reshape(K_rot_shape))
+            copyto(e0_p, tgt[k])
+            # the solve (:meth:`_solve_numpy`)
+            sqrt(w, sw)
+            copyto(Dk_diag, damp0)
+            copyto(theta_prev, theta)
+            factor, prev_cost = 1.0, inf
+            done = False
+            for it in range(max_it + 1):
+                update(theta)
+                e = dgemv(1.0, K, block, 1.0, e0)
+                ep2, er2 = ddot(e, e, 3, 3, 1, 3), ddot(e, e, 3)
+                if ep2 <= tp2 and er2 <= tr2:
+                    done = True
+                    break
+                if it == max_it:
+                    break
+                cost = ep2 + ell2 * er2
+                if cost > prev_cost:
+                    copyto(theta, theta_prev)
+                    factor = min(factor * 10.0, 1e6)
+                    multiply(damp0, factor, Dk_diag)
+                    update(theta)
+                    e = dgemv(1.0, K, block, 1.0, e0)
+                    ep2, er2 = ddot(e, e, 3, 3, 1, 3), ddot(e, e, 3)
+                else:
+                    if cost > 0.25 * prev_cost and factor > 1e-15:
+                        factor *= 1e-3
+                        multiply(damp0, factor, Dk_diag)
+                    prev_cost = cost
+                    copyto(theta_prev, theta)
+                update_jac()
+                multiply(J, sw, Jsw)
+                A = dsyrk(1.0, Jsw, 1.0, Dk, 0, 1)
+                dposv(A, e, 1, 1, 1)
+                multiply(Jsw, sw, JW)
+                dgemv(1.0, JW, e, 1.0, theta, 0, 1, 0, 1, 1, 1)
+                if abs(theta[idamax(theta)]) > lim:
+                    over = np.abs(theta) > lim
+                    np.clip(theta, -lim, lim, out=theta)
+                    frozen = over if frozen is None else (frozen | over)
+                    w = np.where(frozen, 1e-9 * base_w, w)
+                    sqrt(w, sw)
+            if done:
+                residual[k] = math.sqrt(ep2)
+                iters[k] = it
+            else:
+                self._prev_grad = prev_grad
+                try:
+                    theta, st = self._not_converged(theta, ep2, er2, frozen, lambda k=k: what(k))
+                except Unreachable as exc:
+                    exc.sample = k
+                    raise
+                residual[k] = st.position_error
+                iters[k] = st.iterations
+            thetas[k] = theta
+            weights[k] = w
+            if progress is not None and (k % every == 0 or k == N - 1):
+                progress(k + 1, N)
+        self._prev_grad = prev_grad
+        self.last_weights = w.copy() if N else self.last_weights
+
     def _not_converged(self, theta, ep2, er2, frozen, what):
         """After max_iterations: accept a residual up to accept_tolerance, else say why not."""
         s = self.settings

@@ -219,42 +219,21 @@ def plan_two_level(robot: Robot, path: PathSpec, *, progress: Progress | None = 
     solver = DLSSolver(robot.geometry, robot.ik, compiled=None if kernels.worth(N * IK_NUMPY_S) else False)
     theta = robot.start_theta.copy()
     solver.reset(theta)
-    thetas = np.empty((N, robot.geometry.dof))
-    weights = np.empty((N, robot.geometry.dof))  # the W each solve used, for the velocities
-    residual = np.empty(N)
-    iters = np.empty(N, dtype=np.int64)
-    every = max(1, N // 100)
-    lim = solver.limit
-    guess = np.empty(robot.geometry.dof)  # start of each solve, see below
-    for k in range(N):
-        seg = int(task.segment[k])
-        if k >= 2:
-            # Start from θₖ₋₁ + c·(θₖ₋₁ − θₖ₋₂), clamped to the limits: the task moves smoothly on
-            # the grid, so this is much closer to the solution than θₖ₋₁ and most samples converge
-            # in one DLS step instead of two (square at T = 10 ms: 1.17 instead of 1.86 iterations).
-            # c < 1 on purpose: with c = 1 the null-space part of the motion is carried on forever
-            # and drifts (the square fails at sample 4092); with c = 0.8 it decays geometrically.
-            np.subtract(theta, thetas[k - 2], out=guess)
-            np.multiply(guess, _EXTRAPOLATION, out=guess)
-            np.add(guess, theta, out=guess)
-            np.clip(guess, -lim, lim, out=guess)
-            start = guess
-        else:
-            start = theta
-        try:
-            theta, st = solver.solve(start, target[k], task.rotation[k],
-                                     what=lambda k=k, seg=seg: f"sample {k} (t = {task.t[k]:.3f} s) on the way to "
-                                                               f"{_seg_where(path, task, seg)}")
-        except Unreachable as exc:
-            exc.sample = k
-            exc.point = int(task.point_index[seg])
-            raise
-        thetas[k] = theta
-        weights[k] = solver.last_weights
-        residual[k] = st.position_error
-        iters[k] = st.iterations
-        if progress is not None and (k % every == 0 or k == N - 1):
-            progress(k + 1, N)
+
+    def what(k: int) -> str:
+        return f"sample {k} (t = {task.t[k]:.3f} s) on the way to {_seg_where(path, task, int(task.segment[k]))}"
+
+    # Each sample starts from θₖ₋₁ + c·(θₖ₋₁ − θₖ₋₂), clamped to the limits: the task moves smoothly on
+    # the grid, so this is much closer to the solution than θₖ₋₁ and most samples converge in one
+    # DLS step instead of two (square at T = 10 ms: 1.17 instead of 1.86 iterations). c < 1 on
+    # purpose: with c = 1 the null-space part of the motion is carried on forever and drifts (the
+    # square fails at sample 4092); with c = 0.8 it decays geometrically.
+    try:
+        thetas, weights, residual, iters = solver.track(theta, target, task.rotation, extrapolation=_EXTRAPOLATION,
+                                                        what=what, progress=progress)
+    except Unreachable as exc:
+        exc.point = int(task.point_index[int(task.segment[exc.sample])])
+        raise
     # velocity-level inverse with each sample's own W: the redundancy is resolved as in the
     # position steps, so θ̇ is the derivative of the planned joint path (batched over N)
     velocity = task.velocity if offsets is None else task.velocity + _rate(offsets, task.t)

@@ -74,3 +74,43 @@ def test_one_dls_iteration_is_the_reference_step(seed):
     e = np.concatenate([rotation_error(T[:3, :3], T0[:3, :3]), T[:3, 3] - T0[:3, 3]])
     J = velocity_jacobian(th0, GEOM)
     np.testing.assert_allclose(th1, th0 + ref.step(th0, S * e, S[:, None] * J, w), rtol=1e-9, atol=1e-13)
+
+
+def _solve_each(solver, theta0, targets, rotations, c):
+    """The per-sample loop ``track`` replaces (the planner's before it): one ``solve`` a sample from
+    θₖ₋₁ + c·(θₖ₋₁ − θₖ₋₂) clipped to the limits."""
+    N, lim = targets.shape[0], solver.limit
+    thetas, weights = np.empty((N, GEOM.dof)), np.empty((N, GEOM.dof))
+    residual, iters = np.empty(N), np.empty(N, dtype=np.int64)
+    theta = np.array(theta0, dtype=float)
+    for k in range(N):
+        start = theta if k < 2 else np.clip((theta - thetas[k - 2]) * c + theta, -lim, lim)
+        theta, st = solver.solve(start, targets[k], rotations[k])
+        thetas[k], weights[k], residual[k], iters[k] = theta, solver.last_weights, st.position_error, st.iterations
+    return thetas, weights, residual, iters
+
+
+@pytest.mark.parametrize("tight", [False, True])
+def test_track_is_one_solve_a_sample_bit_for_bit(tight):
+    """``track`` (the numpy loop with its set-up hoisted) gives the very numbers of one ``solve`` per
+    sample, also where joints reach a tight limit and are frozen."""
+    rng = np.random.default_rng(3)
+    t = np.linspace(0.0, 1.0, 300)[:, None]
+    amp = np.full(GEOM.dof, 0.3 * LIM)
+    amp[[9, 16]] = 0.8 * LIM  # two joints beyond the tight limit: the others take over
+    path = amp * np.sin(2 * np.pi * (t * rng.uniform(0.5, 1.5, GEOM.dof) + rng.uniform(0, 1, GEOM.dof)))
+    Ts = np.stack([forward_kinematics(th, GEOM) for th in path])
+    targets, rotations = Ts[:, :3, 3].copy(), Ts[:, :3, :3].copy()
+    lim = 0.65 * LIM if tight else LIM
+    a, b = (DLSSolver(GEOM, IKSettings(), limit=lim, compiled=False) for _ in range(2))
+    th0 = np.clip(path[0], -lim, lim)
+    a.reset(th0)
+    b.reset(th0)
+    want = _solve_each(a, th0, targets, rotations, 0.8)
+    got = b.track(th0, targets, rotations, extrapolation=0.8, what=lambda k: f"sample {k}")
+    for x, y, name in zip(got, want, ("theta", "weights", "residual", "iterations")):
+        assert x.dtype == y.dtype and np.array_equal(x, y) and np.array_equal(np.signbit(x), np.signbit(y)), name
+    if tight:  # joints held at the limit: the frozen path ran
+        assert (np.abs(got[0]) >= lim * (1 - 1e-12)).any()
+    np.testing.assert_array_equal(b.last_weights, a.last_weights)
+    np.testing.assert_array_equal(b._prev_grad, a._prev_grad)
