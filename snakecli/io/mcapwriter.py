@@ -218,7 +218,7 @@ class McapWriter:
             else:
                 ch.start, ch.end = min(ch.start, a), max(ch.end, b)
             ch.index.setdefault(channel_id, []).append(pairs.reshape(-1))
-            ch.parts.append(b"".join(parts))
+            ch.parts += parts  # joined once, when the chunk is finished
             ch.size += int(ends[hi - 1]) - base
             ch.messages += n
             lo = hi

@@ -148,6 +148,11 @@ def write_plan(plan: Plan, profile: Profile, path_text: str, path_name: str, out
 FORK_MIN_SAMPLES = 2048
 
 
+#: the decimals each /plan array is written with (sub-nanometre detail), in the order they are checked
+_DIGITS = {"position": 9, "velocity": 9, "acceleration": 9, "orientation": 12, "joint angle": 12,
+           "joint velocity": 12, "cable length": 9, "cable change": 12, "cable velocity": 12}
+
+
 def _write_block(w: TrialWriter, plan: Plan, sl: slice, topics: tuple[str, ...] = PLAN_TOPICS, *,
                  check: bool = True) -> None:
     """The ``topics`` (of the four /plan ones) of samples ``sl``, rounded to keep sub-nanometre
@@ -156,21 +161,21 @@ def _write_block(w: TrialWriter, plan: Plan, sl: slice, topics: tuple[str, ...] 
     t = plan.t[sl]
     tl = t.tolist()
     ns = np.rint(t * 1e9).astype(np.int64).tolist()
-    digits = {"position": 9, "velocity": 9, "acceleration": 9, "orientation": 12, "joint angle": 12,
-              "joint velocity": 12, "cable length": 9, "cable change": 12, "cable velocity": 12}
-    wanted = set(digits) if check else set()
+    wanted = set()
     if "/plan/task" in topics:
         wanted |= {"position", "velocity", "acceleration", "orientation"}
     if "/plan/joints" in topics:
         wanted |= {"joint angle", "joint velocity"}
     if "/plan/cables" in topics:
         wanted |= {"cable length", "cable change", "cable velocity"}
-    r = {name: np.round(getattr(plan, name.replace(" ", "_"))[sl], d) for name, d in digits.items() if name in wanted}
-    if check:
-        for name, a in r.items():
-            if not np.isfinite(a).all():  # JSON has no NaN: never write a trial that cannot be read back
-                k = int(np.nonzero(~np.isfinite(a).all(axis=1))[0][0]) + (sl.start or 0)
-                raise ValueError(f"sample {k}: the plan's {name} is not finite")
+    r = {}
+    for name, d in _DIGITS.items():
+        if not (check or name in wanted):
+            continue
+        a = r[name] = np.round(getattr(plan, name.replace(" ", "_"))[sl], d)
+        if check and not np.isfinite(a).all():  # JSON has no NaN: never write a trial that cannot be read back
+            k = int(np.nonzero(~np.isfinite(a).all(axis=1))[0][0]) + (sl.start or 0)
+            raise ValueError(f"sample {k}: the plan's {name} is not finite")
     n = len(tl)
     if "/plan/task" in topics:
         pos, vel, acc, ori = r["position"], r["velocity"], r["acceleration"], r["orientation"]
