@@ -13,6 +13,9 @@ quasi-static continuation) minimise E(θ) (:mod:`snakecli.core.statics`):
 The smallest eigenvalue of H at the solution is returned: a non-positive one means the pose is
 not held (buckling, :func:`require_stable`); so does a solution far from its start (a snap
 through to another, collapsed, equilibrium). Slack cables are counted, never hidden.
+
+``solve(..., compiled=True)`` runs the same algorithm sample by sample in the compiled kernel
+:func:`snakecli.core.kernels.plant.newton` (this numpy code is its oracle in the tests).
 """
 
 from __future__ import annotations
@@ -21,6 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from snakecli.core import kernels
 from snakecli.core.plant_model import PlantModel
 from snakecli.core.statics import statics, symmetric_part
 from snakecli.errors import Buckling, EquilibriumError
@@ -37,6 +41,8 @@ QUADRATIC_REGIME = 1e-3
 STABILITY_RTOL = 1e-9
 #: A solution farther than this from its start (rad, any joint) snapped through.
 MAX_EXCURSION = 0.25
+#: Halvings of the line search before the last (tiny) step is taken as it is.
+HALVINGS = 30
 
 
 @dataclass(frozen=True)
@@ -65,8 +71,11 @@ def _merit(pm: PlantModel, st) -> np.ndarray:
 
 def solve(pm: PlantModel, delta: np.ndarray, theta0: np.ndarray, *, direction: np.ndarray | None = None,
           step_tolerance: float = STEP_TOLERANCE, max_iterations: int = MAX_ITERATIONS,
-          max_step: float = MAX_STEP) -> Equilibrium:
+          max_step: float = MAX_STEP, compiled: bool = False, model: tuple | None = None) -> Equilibrium:
     """Equilibria for Δ (M, m) mm from starts θ₀ (M, 2n) rad; ``direction`` (M, m) friction state.
+
+    ``compiled``: each sample in the compiled kernel (``model``: ``kernels.plant.pack(pm)`` if the
+    caller has it already); RuntimeError if the kernels are off.
 
     Raises:
         EquilibriumError: a sample did not converge in ``max_iterations`` (``sample`` = its row).
@@ -75,6 +84,8 @@ def solve(pm: PlantModel, delta: np.ndarray, theta0: np.ndarray, *, direction: n
         raise ValueError("the equilibrium needs elastic cables (a finite stiffness)")
     delta = np.atleast_2d(np.asarray(delta, dtype=float))
     theta = np.array(np.atleast_2d(theta0), dtype=float)
+    if compiled:
+        return _solve_compiled(pm, delta, theta, direction, step_tolerance, max_iterations, max_step, model)
     start = theta.copy()
     M = theta.shape[0]
     dirs = None if direction is None else np.atleast_2d(np.asarray(direction, dtype=float))
@@ -128,9 +139,37 @@ def solve(pm: PlantModel, delta: np.ndarray, theta0: np.ndarray, *, direction: n
                        excursion=np.max(np.abs(theta - start), axis=1))
 
 
+def _solve_compiled(pm: PlantModel, delta: np.ndarray, theta: np.ndarray, direction, step_tolerance: float,
+                    max_iterations: int, max_step: float, model: tuple | None) -> Equilibrium:
+    fn = kernels.compiled("plant", "newton")
+    if fn is None:
+        raise RuntimeError(f"the compiled kernels are off: {kernels.status()['reason']}")
+    from snakecli.core.kernels.plant import c64, pack
+
+    M, n2 = theta.shape
+    m = delta.shape[1]
+    delta, start = c64(delta), c64(theta)
+    dirs = np.zeros((M, m)) if direction is None else c64(np.broadcast_to(direction, (M, m)))
+    out = np.empty((M, n2))
+    tension, force = np.empty((M, m)), np.empty((M, n2))
+    lam_min, lam_max, excursion = np.empty(M), np.empty(M), np.empty(M)
+    iters, status = np.empty(M, dtype=np.int64), np.empty(M, dtype=np.int64)
+    taut = np.zeros((M, m), dtype=bool)
+    fn(pack(pm) if model is None else model, delta, start, dirs, float(step_tolerance), int(max_iterations),
+       float(max_step), QUADRATIC_REGIME, STABILITY_RTOL, HALVINGS, out, tension, force, lam_min, lam_max, iters, taut,
+       excursion, status)
+    if np.any(status == 2):
+        raise EquilibriumError("the plant's equilibrium diverged (non-finite forces)", sample=int(np.argmax(status == 2)))
+    if np.any(status != 0):
+        raise EquilibriumError(f"the plant's equilibrium did not converge in {max_iterations} Newton iterations",
+                               sample=int(np.argmax(status != 0)))
+    return Equilibrium(theta=out, tension=tension, force=force, min_eigenvalue=lam_min, max_eigenvalue=lam_max,
+                       iterations=iters, slack=~taut, excursion=excursion)
+
+
 def _line_search(pm: PlantModel, theta: np.ndarray, delta: np.ndarray, dirs: np.ndarray | None, rows: np.ndarray,
                  step: np.ndarray, merit0: np.ndarray, slope: np.ndarray, *, quick: np.ndarray | None = None,
-                 taut0: np.ndarray | None = None, tiny: float = STEP_TOLERANCE, halvings: int = 30) -> None:
+                 taut0: np.ndarray | None = None, tiny: float = STEP_TOLERANCE, halvings: int = HALVINGS) -> None:
     """Backtracking on the merit (energy; ‖F‖² with friction): updates ``theta[rows]`` in place.
 
     ``quick`` rows (a short step, H positive definite) take the full step whenever it keeps the set

@@ -25,6 +25,14 @@ with friction the sliding state of each cable follows the motor's motion
 are the least-squares fit of the cable lengths on the plant geometry: the rigid model's inverse
 when the lengths fit a pose exactly, else the equilibrium of bilateral unit springs
 (:meth:`~snakecli.core.plant_model.PlantModel.least_squares_of`).
+
+**Compiled.** The per-sample work — the Newton solves, the chord steps, the statics of the
+stability checks and rates, the tip — runs in the compiled kernels of
+:mod:`snakecli.core.kernels.plant` when numba runs (``compiled=None``: when it pays,
+:func:`snakecli.core.kernels.worth`); the numpy code of this module and of
+:mod:`~snakecli.core.equilibrium` / :mod:`~snakecli.core.statics` is their oracle in the tests and
+the fallback. The algorithm and every decision (which samples fall back, are re-checked or
+redone) are the same.
 """
 
 from __future__ import annotations
@@ -35,6 +43,7 @@ from typing import Any
 import numpy as np
 
 from snakecli.core import equilibrium as eqm
+from snakecli.core import kernels
 from snakecli.core import plant_kinematics as pk
 from snakecli.core.cables import CableModel
 from snakecli.core.model import Actuation, Robot
@@ -58,6 +67,59 @@ BRANCH_JUMP = 1e-3
 SAMPLE_JUMP = 1e-4
 #: Samples per batched evaluation (memory ~ 100 kB a sample).
 CHUNK = 2048
+#: CPU seconds per drive sample the compiled kernels save over the numpy code (≈ 45 µs against
+#: ≈ 5 µs, the square on a random plant: ``tests/benchmarks/bench_plant.py``), for ``kernels.worth``.
+PLANT_NUMPY_S = 40e-6
+#: The compiled kernels of :mod:`snakecli.core.kernels.plant` that a run uses.
+KERNELS = ("newton", "chord", "statics_h", "tip_motion")
+
+
+@dataclass(frozen=True)
+class _Compiled:
+    """The compiled kernels (name → function) and the plant packed for them."""
+
+    model: tuple
+    fn: dict
+
+
+def _compiled_for(pm: PlantModel, compiled: bool | None, samples: int) -> _Compiled | None:
+    """The kernels for this run: None for the numpy path (``compiled`` False, or None and not worth
+    it, or the kernels are off); ``compiled=True`` and the kernels off is a RuntimeError."""
+    if compiled is False or (compiled is None and not kernels.worth(samples * PLANT_NUMPY_S)):
+        return None
+    fns = {name: kernels.compiled("plant", name) for name in KERNELS}
+    if any(f is None for f in fns.values()):
+        if compiled:
+            raise RuntimeError(f"the compiled kernels are off: {kernels.status()['reason']}")
+        return None
+    from snakecli.core.kernels.plant import pack
+
+    return _Compiled(model=pack(pm), fn=fns)
+
+
+def _solve(pm: PlantModel, kn: _Compiled | None, delta, theta0, direction=None) -> eqm.Equilibrium:
+    return eqm.solve(pm, delta, theta0, direction=direction, compiled=kn is not None,
+                     model=None if kn is None else kn.model)
+
+
+def _hessian_statics(pm: PlantModel, kn: _Compiled | None, theta, delta, direction=None, rate=None):
+    """Statics with the Hessian at solved poses (tension, force, taut, Hessian; with ``rate`` the
+    response): :func:`~snakecli.core.statics.statics`, or the compiled ``statics_h``."""
+    if kn is None:
+        return statics(pm, theta, delta, direction=direction, hessian=True)
+    from snakecli.core.kernels.plant import c64
+    from snakecli.core.statics import Statics
+
+    M, n2 = np.shape(theta)
+    m = pm.cables
+    T, F, H = np.empty((M, m)), np.empty((M, n2)), np.empty((M, n2, n2))
+    resp = np.empty((M, n2))
+    taut = np.empty((M, m), dtype=bool)
+    dirs = np.zeros((M, m)) if direction is None else c64(direction)
+    kn.fn["statics_h"](kn.model, c64(theta), c64(delta), dirs, np.zeros((M, m)) if rate is None else c64(rate),
+                       rate is not None, T, taut, F, H, resp)
+    return Statics(tension=T, stretch=None, force=F, energy=None, hessian=H, jac_l=None, frames=None, factors=None,
+                   response=None if rate is None else resp, taut=taut)
 
 
 @dataclass(frozen=True)
@@ -101,10 +163,14 @@ def _hermite(t: np.ndarray, t0: np.ndarray, t1: np.ndarray, p0, p1, v0, v1) -> t
 
 
 def equilibrium_rates(st, pm: PlantModel, delta_rate: np.ndarray) -> np.ndarray:
-    """θ̇ = H⁻¹ J_fᵀ K Δ̇ at solved poses (statics with Hessian ``st``), (M, 2n) rad/s."""
-    kt = np.where(st.taut, pm.stiffness, 0.0)
-    Jf = st.jac_l if pm.mu == 0 else st.jac_l * np.repeat(np.swapaxes(st.factors, 1, 2), 2, axis=2)
-    rhs = np.einsum("mci,mc->mi", Jf, kt * delta_rate)
+    """θ̇ = H⁻¹ J_fᵀ K Δ̇ at solved poses (statics with Hessian ``st``), (M, 2n) rad/s (J_fᵀ K Δ̇: the
+    statics' response when it has it, for this ``delta_rate``)."""
+    if st.response is not None:
+        rhs = st.response
+    else:
+        kt = np.where(st.taut, pm.stiffness, 0.0)
+        Jf = st.jac_l if pm.mu == 0 else st.jac_l * np.repeat(np.swapaxes(st.factors, 1, 2), 2, axis=2)
+        rhs = np.einsum("mci,mc->mi", Jf, kt * delta_rate)
     return np.linalg.solve(st.hessian, rhs[:, :, None])[:, :, 0]
 
 
@@ -137,7 +203,7 @@ def _rigid_motion(robot: Robot, lengths: np.ndarray, rate: np.ndarray,
     return jm.angle, jm.velocity
 
 
-def _continuation(pm: PlantModel, rows: np.ndarray, delta, direction, t, rigid: np.ndarray, theta: np.ndarray,
+def _continuation(pm: PlantModel, kn, rows: np.ndarray, delta, direction, t, rigid: np.ndarray, theta: np.ndarray,
                   rigid_before: np.ndarray | None) -> tuple[np.ndarray, int]:
     """Solve ``rows`` one after the other, each from the last equilibrium moved by the rigid model's
     motion (``rigid`` (R, 2n) at the rows; ``rigid_before`` at the pose ``theta`` solved before them,
@@ -149,7 +215,7 @@ def _continuation(pm: PlantModel, rows: np.ndarray, delta, direction, t, rigid: 
     for j, i in enumerate(rows):
         guess = theta if prev_rigid is None else theta + (rigid[j] - prev_rigid)
         try:
-            eq = eqm.solve(pm, delta[i:i + 1], guess[None], direction=None if direction is None else direction[i:i + 1])
+            eq = _solve(pm, kn, delta[i:i + 1], guess[None], None if direction is None else direction[i:i + 1])
         except EquilibriumError as exc:
             raise EquilibriumError(f"{exc} at sample {i} (t = {t[i]:.3f} s)", sample=int(i)) from None
         eqm.require_stable(eq, samples=np.array([i]), times=t[i:i + 1],
@@ -161,7 +227,7 @@ def _continuation(pm: PlantModel, rows: np.ndarray, delta, direction, t, rigid: 
     return out, iters
 
 
-def _follow_branch(pm: PlantModel, G: np.ndarray, thG: np.ndarray, rigidG: np.ndarray, delta, direction, t) -> int:
+def _follow_branch(pm: PlantModel, kn, G: np.ndarray, thG: np.ndarray, rigidG: np.ndarray, delta, direction, t) -> int:
     """Check the batched coarse solutions against continuation: where one changes from its
     predecessor by more than ``BRANCH_JUMP`` beyond the rigid model's change, solve it again from
     the predecessor (and go on to the next while the answers differ). Updates ``thG``; returns the
@@ -173,13 +239,14 @@ def _follow_branch(pm: PlantModel, G: np.ndarray, thG: np.ndarray, rigidG: np.nd
         if np.max(np.abs(thG[j] - pred)) <= BRANCH_JUMP:
             j += 1
             continue
-        redo, more = _continuation(pm, G[j:j + 1], delta, direction, t, rigidG[j:j + 1], thG[j - 1], rigidG[j - 1])
+        redo, more = _continuation(pm, kn, G[j:j + 1], delta, direction, t, rigidG[j:j + 1], thG[j - 1], rigidG[j - 1])
         iters += more
         moved = np.max(np.abs(redo[0] - thG[j])) > 1e-9
         thG[j] = redo[0]
         j += 1
         while moved and j < G.size:  # the branch changed: follow it until the batched answers agree again
-            redo, more = _continuation(pm, G[j:j + 1], delta, direction, t, rigidG[j:j + 1], thG[j - 1], rigidG[j - 1])
+            redo, more = _continuation(pm, kn, G[j:j + 1], delta, direction, t, rigidG[j:j + 1], thG[j - 1],
+                                       rigidG[j - 1])
             iters += more
             moved = np.max(np.abs(redo[0] - thG[j])) > 1e-9
             thG[j] = redo[0]
@@ -187,7 +254,7 @@ def _follow_branch(pm: PlantModel, G: np.ndarray, thG: np.ndarray, rigidG: np.nd
     return iters
 
 
-def _repair_jumps(pm: PlantModel, th, thd, tension, slack, t, delta, direction) -> np.ndarray:
+def _repair_jumps(pm: PlantModel, kn, th, thd, tension, slack, t, delta, direction) -> np.ndarray:
     """Find samples whose pose jumps from the previous one (beyond ``SAMPLE_JUMP`` of the rate's
     prediction; a change of a friction state excused) and re-solve from there one sample after the
     other until the poses agree again. Arrays are updated in place; returns the re-solved samples."""
@@ -205,7 +272,7 @@ def _repair_jumps(pm: PlantModel, th, thd, tension, slack, t, delta, direction) 
         while i < th.shape[0]:
             guess = th[i - 1] + thd[i - 1] * (t[i] - t[i - 1])
             d = None if direction is None else direction[i:i + 1]
-            eq = eqm.solve(pm, delta[i:i + 1], guess[None], direction=d)
+            eq = _solve(pm, kn, delta[i:i + 1], guess[None], d)
             eqm.require_stable(eq, samples=np.array([i]), times=t[i:i + 1])
             same = np.max(np.abs(eq.theta[0] - th[i])) <= SAMPLE_JUMP * 1e-2
             th[i], tension[i], slack[i] = eq.theta[0], eq.tension[0], eq.slack[0]
@@ -217,9 +284,15 @@ def _repair_jumps(pm: PlantModel, th, thd, tension, slack, t, delta, direction) 
     return np.array(done, dtype=np.int64)
 
 
-def _tip_and_velocity(pm: PlantModel, theta: np.ndarray, theta_dot: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+def _tip_and_velocity(pm: PlantModel, theta: np.ndarray, theta_dot: np.ndarray,
+                      kn: _Compiled | None = None) -> tuple[np.ndarray, np.ndarray]:
     tip = np.empty((theta.shape[0], 3))
     vel = np.empty((theta.shape[0], 3))
+    if kn is not None:
+        from snakecli.core.kernels.plant import c64
+
+        kn.fn["tip_motion"](kn.model, c64(theta), c64(theta_dot), tip, vel)
+        return tip, vel
     for a in range(0, theta.shape[0], CHUNK):
         sl = slice(a, a + CHUNK)
         fr = pk.frames(pm, theta[sl])
@@ -230,7 +303,8 @@ def _tip_and_velocity(pm: PlantModel, theta: np.ndarray, theta_dot: np.ndarray) 
 
 def plant_motion(robot: Robot, plant: Plant, t: np.ndarray, delta: np.ndarray, delta_rate: np.ndarray, *,
                  coarse: np.ndarray | None = None, start: np.ndarray | None = None,
-                 chord_tolerance: float = CHORD_TOLERANCE, sequential_spacing: float = SEQUENTIAL_SPACING) -> PlantMotion:
+                 chord_tolerance: float = CHORD_TOLERANCE, sequential_spacing: float = SEQUENTIAL_SPACING,
+                 compiled: bool | None = None) -> PlantMotion:
     """The plant's quasi-static response to commanded cable displacements (module docstring).
 
     Args:
@@ -244,6 +318,8 @@ def plant_motion(robot: Robot, plant: Plant, t: np.ndarray, delta: np.ndarray, d
             continuation), the rest batched from the interpolant of those.
         start: (2n,) rad, the start of the first Newton solve (default: the rigid inverse of sample 0).
         chord_tolerance: rad, the step below which a sample counts as solved.
+        compiled: the per-sample work in the compiled kernels (True; RuntimeError if they are off),
+            in numpy (False), or compiled when numba runs and it pays (None, module docstring).
 
     Raises:
         Buckling: the Hessian at an equilibrium is not positive definite, or the plant snapped
@@ -260,24 +336,26 @@ def plant_motion(robot: Robot, plant: Plant, t: np.ndarray, delta: np.ndarray, d
         straight = CableModel.of(robot.geometry, robot.cables).straight_lengths
         theta, theta_dot = _rigid_motion(robot, straight + delta, delta_rate)
         theta = _play(theta, pm.backlash)
-        tip, vel = _tip_and_velocity(pm, theta, theta_dot)
+        tip, vel = _tip_and_velocity(pm, theta, theta_dot, _compiled_for(pm, compiled, M))
         return PlantMotion(t=t, theta=theta, theta_dot=theta_dot, tip=tip, tip_velocity=vel, tension=None,
                            slack=np.zeros(delta.shape, dtype=bool), coarse=np.zeros(0, dtype=np.int64),
                            coarse_min_eigenvalue=np.zeros(0), info={"model": "rigid"})
     if rigid:  # inconsistent lengths: their least-squares pose
         pm = PlantModel.least_squares_of(robot, plant)
+    kn = _compiled_for(pm, compiled, M)
     direction = friction_directions(delta_rate) if pm.mu > 0 else None
     G = np.unique(np.concatenate([[0, M - 1], np.arange(0, M, 100) if coarse is None else np.asarray(coarse, dtype=np.int64)]))
     G = G[(G >= 0) & (G < M)]
-    thG, info = _coarse_equilibria(pm, robot, t, delta, delta_rate, direction, G, start, sequential_spacing)
-    th, thd, tension, slack, lamG, more = _every_sample(pm, t, delta, delta_rate, direction, G, thG, chord_tolerance)
+    thG, info = _coarse_equilibria(pm, kn, robot, t, delta, delta_rate, direction, G, start, sequential_spacing)
+    th, thd, tension, slack, lamG, more = _every_sample(pm, kn, t, delta, delta_rate, direction, G, thG, chord_tolerance)
     info.update(more)
     # 3. backlash and the tip
     th_out = _play(th, pm.backlash)
-    tip, vel = _tip_and_velocity(pm, th_out, thd)
+    tip, vel = _tip_and_velocity(pm, th_out, thd, kn)
     if rigid:
         tension, slack = None, np.zeros(delta.shape, dtype=bool)
-    info = {"model": "rigid (least squares)" if rigid else "elastic", **info, "samples": int(M)}
+    info = {"model": "rigid (least squares)" if rigid else "elastic", **info, "samples": int(M),
+            "compiled": kn is not None}
     return PlantMotion(t=t, theta=th_out, theta_dot=thd, tip=tip, tip_velocity=vel, tension=tension, slack=slack,
                        coarse=G, coarse_min_eigenvalue=lamG, info=info)
 
@@ -297,7 +375,7 @@ def _check(pm: PlantModel, st, rows: np.ndarray, t: np.ndarray) -> np.ndarray:
     return lam[:, 0]
 
 
-def _coarse_equilibria(pm: PlantModel, robot: Robot, t, delta, delta_rate, direction, G, start,
+def _coarse_equilibria(pm: PlantModel, kn, robot: Robot, t, delta, delta_rate, direction, G, start,
                        sequential_spacing: float) -> tuple[np.ndarray, dict[str, Any]]:
     """Step 1: the equilibria (G, 2n) of the coarse samples G (a spine in sequence, the rest batched)."""
     spine = [0]
@@ -312,10 +390,10 @@ def _coarse_equilibria(pm: PlantModel, robot: Robot, t, delta, delta_rate, direc
     # elastic plant's to judge (slack, buckling), not a refusal of the rigid inverse
     rigidG, rigid_rateG = _rigid_motion(robot, straight + delta[G], delta_rate[G], max_residual=np.inf)
     first = rigidG[0] if start is None else np.asarray(start, dtype=float)
-    thS, iters = _continuation(pm, S, delta, direction, t, rigidG[spine], first, None)
+    thS, iters = _continuation(pm, kn, S, delta, direction, t, rigidG[spine], first, None)
     # the rest batched: the rigid pose plus the spine's deviation from it (cubic Hermite in time);
     # a solve that lands off the branch of its neighbours is redone in sequence
-    stS = statics(pm, thS, delta[S], direction=_dirs(direction, S), hessian=True)
+    stS = _hessian_statics(pm, kn, thS, delta[S], _dirs(direction, S), delta_rate[S])
     devS = thS - rigidG[spine]
     dev_rateS = equilibrium_rates(stS, pm, delta_rate[S]) - rigid_rateG[spine]
     thG = np.empty((G.size, pm.dof))
@@ -327,32 +405,32 @@ def _coarse_equilibria(pm: PlantModel, robot: Robot, t, delta, delta_rate, direc
         k1 = np.minimum(k + 1, S.size - 1)
         dev, _v = _hermite(t[rows], t[S[k]], t[S[k1]], devS[k], devS[k1], dev_rateS[k], dev_rateS[k1])
         try:
-            eq = eqm.solve(pm, delta[rows], rigidG[rest] + dev, direction=_dirs(direction, rows))
+            eq = _solve(pm, kn, delta[rows], rigidG[rest] + dev, _dirs(direction, rows))
         except EquilibriumError as exc:
             i = int(rows[exc.sample or 0])
             raise EquilibriumError(f"{exc} at sample {i} (t = {t[i]:.3f} s)", sample=i) from None
         eqm.require_stable(eq, samples=rows, times=t[rows])
         thG[rest] = eq.theta
         iters += int(eq.iterations.sum())
-        iters += _follow_branch(pm, G, thG, rigidG, delta, direction, t)
+        iters += _follow_branch(pm, kn, G, thG, rigidG, delta, direction, t)
     return thG, {"coarse_samples": int(G.size), "sequential_samples": int(S.size), "coarse_newton_iterations": int(iters)}
 
 
-def _own_rates(pm: PlantModel, th, thd, t, delta, delta_rate, direction, rows_all: np.ndarray) -> None:
+def _own_rates(pm: PlantModel, kn, th, thd, t, delta, delta_rate, direction, rows_all: np.ndarray) -> None:
     """θ̇ from each sample's own Hessian (implicit function theorem) and its stability check, in place."""
     for a in range(0, rows_all.size, CHUNK):
         rows = rows_all[a:a + CHUNK]
-        st = statics(pm, th[rows], delta[rows], direction=_dirs(direction, rows), hessian=True)
+        st = _hessian_statics(pm, kn, th[rows], delta[rows], _dirs(direction, rows), delta_rate[rows])
         thd[rows] = equilibrium_rates(st, pm, delta_rate[rows])
         _check(pm, st, rows, t)
 
 
-def _every_sample(pm: PlantModel, t, delta, delta_rate, direction, G, thG, chord_tolerance: float):
+def _every_sample(pm: PlantModel, kn, t, delta, delta_rate, direction, G, thG, chord_tolerance: float):
     """Step 2: every sample from the coarse equilibria (Hermite start, chord Newton, fallbacks,
     continuity, stability). Returns θ, θ̇, tension, slack, the coarse samples' least eigenvalues
     and figures."""
     M = t.shape[0]
-    stG = statics(pm, thG, delta[G], direction=_dirs(direction, G), hessian=True)
+    stG = _hessian_statics(pm, kn, thG, delta[G], _dirs(direction, G), delta_rate[G])
     lamG = _check(pm, stG, G, t)
     rateG = equilibrium_rates(stG, pm, delta_rate[G])
     HinvG = np.linalg.inv(stG.hessian)
@@ -371,7 +449,10 @@ def _every_sample(pm: PlantModel, t, delta, delta_rate, direction, G, thG, chord
     todo = np.setdiff1d(np.arange(M), G)
     chord_evals = 0
     fallback: list[np.ndarray] = []
-    for a in range(0, todo.size, CHUNK):
+    if kn is not None:
+        chord_evals, fallback = _chord_compiled(pm, kn, th, thd, tension, slack, todo, delta, delta_rate, direction,
+                                                HinvG, seg, nxt, wgt, chord_tolerance)
+    for a in range(0, todo.size if kn is None else 0, CHUNK):
         rows = todo[a:a + CHUNK]
         for _k in range(CHORD_ITERATIONS):
             st = statics(pm, th[rows], delta[rows], direction=_dirs(direction, rows), hessian=False,
@@ -393,20 +474,35 @@ def _every_sample(pm: PlantModel, t, delta, delta_rate, direction, G, thG, chord
     own = np.zeros(0, dtype=np.int64)
     if fallback:
         own = np.concatenate(fallback)
-        eq = eqm.solve(pm, delta[own], th[own], direction=_dirs(direction, own))
+        eq = _solve(pm, kn, delta[own], th[own], _dirs(direction, own))
         eqm.require_stable(eq, samples=own, times=t[own])
         th[own], tension[own], slack[own] = eq.theta, eq.tension, eq.slack
     # own Hessian (stability check and rate) where the slack set differs from a coarse neighbour's
     # (before the continuity check, which compares each step with the rates)
     changed = np.nonzero(np.any(slack != slackG[seg], axis=1) | np.any(slack != slackG[nxt], axis=1))[0]
     changed = np.union1d(changed, own)
-    _own_rates(pm, th, thd, t, delta, delta_rate, direction, changed)
+    _own_rates(pm, kn, th, thd, t, delta, delta_rate, direction, changed)
     # continuity in time: a sample off its neighbours' branch is redone by continuation
-    repaired = _repair_jumps(pm, th, thd, tension, slack, t, delta, direction)
-    _own_rates(pm, th, thd, t, delta, delta_rate, direction, repaired)
+    repaired = _repair_jumps(pm, kn, th, thd, tension, slack, t, delta, direction)
+    _own_rates(pm, kn, th, thd, t, delta, delta_rate, direction, repaired)
     changed = np.union1d(changed, repaired)
     return th, thd, tension, slack, lamG, {"chord_evaluations": int(chord_evals), "fallback_samples": int(own.size),
                                            "slack_change_checks": int(changed.size), "repaired_samples": int(repaired.size)}
+
+
+def _chord_compiled(pm: PlantModel, kn: _Compiled, th, thd, tension, slack, todo, delta, delta_rate, direction, HinvG,
+                    seg, nxt, wgt, chord_tolerance: float) -> tuple[int, list[np.ndarray]]:
+    """The chord-Newton loop of :func:`_every_sample` in the compiled kernel (arrays updated in place);
+    returns the evaluations and the samples left to the full Newton method."""
+    from snakecli.core.kernels.plant import c64
+
+    M, m = delta.shape
+    dirs = np.zeros((M, m)) if direction is None else c64(direction)
+    out = np.empty(todo.size, dtype=np.int64)
+    evals, nf = kn.fn["chord"](kn.model, th, thd, tension, slack, c64(todo, np.int64), c64(delta), c64(delta_rate),
+                               dirs, c64(HinvG), c64(seg, np.int64), c64(nxt, np.int64), c64(wgt),
+                               float(chord_tolerance), CHORD_ITERATIONS, out)
+    return int(evals), ([out[:nf]] if nf else [])
 
 
 def summarize_plant(motion: PlantMotion, rigid_tip: np.ndarray | None = None) -> dict[str, Any]:
@@ -440,7 +536,7 @@ def summarize_plant(motion: PlantMotion, rigid_tip: np.ndarray | None = None) ->
 
 
 def simulate_plant(plan, robot: Robot, plant: Plant, *, rate: float = 1e-3, quantise: bool = True,
-                   coarse_spacing: float = 0.05) -> PlantMotion:
+                   coarse_spacing: float = 0.05, compiled: bool | None = None) -> PlantMotion:
     """Play a plan's motor records as the drives do (:func:`snakecli.core.pvt.pvt_playback`)
     and run the plant on them: :func:`plant_motion` with the records as the coarse grid (thinned to
     at least ``coarse_spacing`` s apart). ``plan``: a :class:`~snakecli.core.plan.Plan`."""
@@ -457,4 +553,4 @@ def simulate_plant(plan, robot: Robot, plant: Plant, *, rate: float = 1e-3, quan
     for r in rec[1:]:
         if pb.t[r] - pb.t[keep[-1]] >= coarse_spacing - 1e-12:
             keep.append(int(r))
-    return plant_motion(robot, plant, pb.t, delta, rate_mm, coarse=np.array(keep))
+    return plant_motion(robot, plant, pb.t, delta, rate_mm, coarse=np.array(keep), compiled=compiled)
