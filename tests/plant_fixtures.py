@@ -5,6 +5,7 @@ from __future__ import annotations
 import re
 
 import numpy as np
+import pytest
 
 from snakecli.core.plant import Plant
 from snakecli.io.profile import BUNDLED_DIR, parse_profile
@@ -84,3 +85,22 @@ def hold_tip_path(plan, holds, robot, truth: Plant):
     for (a, b), p in zip(holds, tips):
         tip[(plan.t >= a - 1e-9) & (plan.t <= b + 1e-9)] = p
     return plan.t, tip
+
+
+@pytest.fixture(params=["numpy", "compiled"])
+def plant_path(request, monkeypatch):
+    """Run a test on the plant's numpy path and on its compiled kernels (``kernels.plant``): the
+    choice that ``plant_motion(compiled=None)`` and ``kernels.worth`` make is forced, and so is
+    ``equilibrium.solve``'s default. Use with ``pytestmark = pytest.mark.usefixtures("plant_path")``
+    after importing this fixture into the test module."""
+    from functools import partial
+
+    from snakecli.core import equilibrium as eqm
+    from snakecli.core import kernels
+
+    compiled = request.param == "compiled"
+    if compiled and kernels.compiled("plant", "newton") is None:
+        pytest.skip(f"the compiled kernels are off: {kernels.status()['reason']}")
+    monkeypatch.setattr(kernels, "worth", lambda seconds: compiled)
+    monkeypatch.setattr(eqm, "solve", partial(eqm.solve, compiled=compiled))
+    return request.param

@@ -3,7 +3,8 @@
 Independent truths: the rigid model's own simulation (a plant with stiff cables and no gravity
 or errors must give its tip), the straight pose's symmetry (with the motors at zero every cable
 carries exactly the pretension), and the force balance Σ T_c ∂L_c/∂θ = 0 written from the rigid
-cable model's lengths by central differences (not the statics kernels).
+cable model's lengths by central differences (not the statics kernels). Each test runs on the
+plant's numpy path and on its compiled kernels (``plant_path``).
 """
 
 from __future__ import annotations
@@ -15,6 +16,9 @@ import pytest
 
 from snakecli.cli.app import main
 from snakecli.io.mcapfile import open_mcap
+from tests.plant_fixtures import plant_path  # noqa: F401 (a fixture)
+
+pytestmark = pytest.mark.usefixtures("plant_path")
 
 SQ20 = "x,y,z\n-10,-10,1225\n10,-10,1225\n10,10,1225\n-10,10,1225\n-10,-10,1225\n"
 FAST = ["--rate-ms", "5", "--record-ms", "5", "--extras-ms", "5"]

@@ -17,7 +17,9 @@ from snakecli.core.plant_model import PlantModel
 from snakecli.core.so3 import rot_x, rot_y
 from snakecli.core.statics import statics
 from snakecli.errors import Buckling
-from tests.plant_fixtures import HORIZONTAL, gravity_plant, small_robot
+from tests.plant_fixtures import HORIZONTAL, gravity_plant, plant_path, small_robot  # noqa: F401 (a fixture)
+
+pytestmark = pytest.mark.usefixtures("plant_path")  # every solve on the numpy path and on the compiled kernel
 
 
 def _hessian_at_straight(robot, k, t0):

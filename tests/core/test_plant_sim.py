@@ -1,4 +1,5 @@
-"""The plant driven through a trial: rigid limit, every sample solved, buckling, friction, backlash."""
+"""The plant driven through a trial: rigid limit, every sample solved, buckling, friction, backlash
+(each on the numpy path and on the compiled kernels: ``plant_path``)."""
 
 from __future__ import annotations
 
@@ -13,7 +14,9 @@ from snakecli.core.plant_model import PlantModel
 from snakecli.core.plant_sim import plant_motion, summarize_plant
 from snakecli.core.statics import statics
 from snakecli.errors import Buckling
-from tests.plant_fixtures import gravity_plant, random_errors_plant
+from tests.plant_fixtures import gravity_plant, plant_path, random_errors_plant  # noqa: F401 (a fixture)
+
+pytestmark = pytest.mark.usefixtures("plant_path")
 
 
 def _joint_path(seconds: float = 3.0, rate: float = 1e-3, amp: float = 0.25, seed: int = 3):
