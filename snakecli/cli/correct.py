@@ -1,9 +1,10 @@
 """``snake plan PATH --correct RECORDING.mcap [--gain 0.5]``: one step of iterative learning control.
 
 The recording names its trial (README, "Trial format", "Lineage"); the trial must be a two-level
-plan of the same path file (the same bytes). Its error, as ``snake evaluate`` registers it (the
-recording in the robot frame by the registration onto the desired path, on the trial's clock by
-the estimated time offset), minus the trial's desired tip at the same times, is learnt by
+plan of the same path file (the same bytes). Its error, in the robot frame as ``snake evaluate``
+puts it there — through a known tracker frame (the plan's profile's calibration frame, or
+``--frame``; ``evaluate --frame``) or else by the registration onto the desired path — and on the
+trial's clock by the estimated time offset, minus the trial's desired tip at the same times, is learnt by
 :mod:`snakecli.core.ilc` (mapped onto the trial's samples, zero-phase low-pass, −gain × error on
 top of the offsets the trial already carried), faded in over the lead-in (the plan starts at the
 start pose), and mapped onto the new plan's samples by where on the path they are
@@ -36,6 +37,7 @@ class Learning:
     lineage: str
     recordings: list[dict[str, Any]] = field(default_factory=list)
     error_rms_mm: float = 0.0
+    frame: str = "registered onto the desired path (rigid best fit)"  # which robot frame the error was taken in
 
     def offsets_on(self, task) -> np.ndarray:
         from snakecli.core.two_level import progress_coordinate
@@ -47,7 +49,7 @@ class Learning:
         """What the new trial's ``info["correction"]`` gets (besides its offsets and figures)."""
         return {"iteration": self.iteration, "gain": self.gain, "cutoff_hz": self.cutoff_hz,
                 "of_trial": self.trial_id, "lineage": self.lineage, "recordings": self.recordings,
-                "learnt_error_rms_mm": self.error_rms_mm}
+                "learnt_error_rms_mm": self.error_rms_mm, "frame": self.frame}
 
     def metadata(self) -> dict[str, str]:
         """The ``snake`` metadata keys of a corrected trial (README, "kind = plan")."""
@@ -65,8 +67,11 @@ def _ramp(u: np.ndarray, lead_in: bool) -> np.ndarray:
     return np.where(u >= 1.0, 1.0, x * x * (3.0 - 2.0 * x))
 
 
-def prepare_correction(recording: Path, path: Path, path_text: str, *, gain: float) -> Learning:
+def prepare_correction(recording: Path, path: Path, path_text: str, *, gain: float, frame: Any = None) -> Learning:
     """Read ``recording`` and its trial, check both belong to ``path`` and learn one step.
+
+    ``frame``: a known :class:`~snakecli.io.frame.TrackerFrame` to map the recording into the robot
+    frame (as ``snake evaluate --frame``); None: registered onto the desired path, as by default.
 
     Raises InputError (exit 3): a recording of another path, a trial that is not a two-level
     plan, a gain outside (0, 1], a recording that cannot be registered.
@@ -100,10 +105,11 @@ def prepare_correction(recording: Path, path: Path, path_text: str, *, gain: flo
     reference = load_reference(trial)
     ok = m.ok
     try:
-        res = evaluate_accuracy(m.t[ok], m.position[ok], reference, dropped=m.dropped)
+        res = evaluate_accuracy(m.t[ok], m.position[ok], reference, dropped=m.dropped, register_frames=frame is None,
+                                frame=None if frame is None else frame.robot_from_tracker)
     except EvaluationError as exc:
         raise InputError(f"{recording} against {trial}: {exc}") from None
-    # every good point (the lead-in too) in the robot frame, on the trial's clock, as evaluate registers it
+    # every good point (the lead-in too) in the robot frame, on the trial's clock, as evaluate puts it there
     q = res.transform.apply(m.position[ok])
     t_meas = m.t[ok] - res.time_offset_s
     inside = (t_meas >= track.t[0]) & (t_meas <= track.t[-1])
@@ -127,4 +133,5 @@ def prepare_correction(recording: Path, path: Path, path_text: str, *, gain: flo
         "trial_id": trial_id, "trial": Path(trial).name, "gain": gain}]
     return Learning(u=u, offsets=offsets, iteration=int(meta.get("correction_iteration", "0")) + 1, gain=float(gain),
                     cutoff_hz=ilc.CUTOFF_HZ, trial_id=trial_id, lineage=meta.get("correction_lineage", trial_id),
-                    recordings=recs, error_rms_mm=float(np.sqrt(np.mean(np.sum(err ** 2, axis=1)))))
+                    recordings=recs, error_rms_mm=float(np.sqrt(np.mean(np.sum(err ** 2, axis=1)))),
+                    **({} if frame is None else {"frame": frame.describe()}))

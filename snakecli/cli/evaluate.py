@@ -72,6 +72,14 @@ class AccuracyRow:
     measurement: Any
     result: Any
     reference: Any
+    frame: Any = None  # the known TrackerFrame used (--frame), or None
+
+    def frame_text(self) -> str:
+        """Which frame the errors are in: the known frame given, the registration, or none."""
+        if self.frame is not None:
+            return self.frame.describe()
+        return "registered onto the desired path (rigid best fit)" if self.result.registered else \
+            "as recorded (--no-register: taken as the robot frame)"
 
 
 @dataclass
@@ -126,7 +134,10 @@ def check_same_trial(measurements: list[Any], references: list[Any], *, force: b
 
 
 def evaluate_accuracy_files(measurements: list[Any], trials: list[Path], *, register: bool = True,
-                            time_offset: float | None = None, align: str = "fit") -> list[AccuracyRow]:
+                            time_offset: float | None = None, align: str = "fit", frame: Any = None) -> list[AccuracyRow]:
+    """Accuracy of each recording against its trial: registered onto the desired path (default),
+    as recorded (``register`` False), or through a known ``frame`` (a
+    :class:`~snakecli.io.frame.TrackerFrame`: no rigid best fit)."""
     from snakecli.core.evaluation import evaluate_accuracy
     from snakecli.io.measurement import load_reference
 
@@ -139,11 +150,12 @@ def evaluate_accuracy_files(measurements: list[Any], trials: list[Path], *, regi
             refs[tr] = load_reference(tr)
         ok = m.ok
         try:
-            res = evaluate_accuracy(m.t[ok], m.position[ok], refs[tr], register_frames=register,
-                                    time_offset_s=time_offset, align=align, dropped=m.dropped)
+            res = evaluate_accuracy(m.t[ok], m.position[ok], refs[tr], register_frames=register and frame is None,
+                                    time_offset_s=time_offset, align=align, dropped=m.dropped,
+                                    frame=None if frame is None else frame.robot_from_tracker)
         except EvaluationError as exc:
             raise EvaluationError(f"{rec} against {tr}: {exc}") from None
-        rows.append(AccuracyRow(labels[rec], rec, tr, m, res, refs[tr]))
+        rows.append(AccuracyRow(labels[rec], rec, tr, m, res, refs[tr], frame))
     return rows
 
 
@@ -204,6 +216,17 @@ def _transform_json(tr) -> dict[str, Any]:
             "quaternion_xyzw": tr.quaternion_xyzw().tolist()}
 
 
+def _frame_json(r: AccuracyRow) -> dict[str, Any]:
+    """Which frame the errors are in: ``kind`` ``registered`` (a rigid best fit per recording),
+    ``calibration`` (a calibrated profile's tracker frame), ``file`` (a frame file) or ``none``
+    (--no-register); ``file`` and ``recording`` (the calibration recording) for a known frame."""
+    if r.frame is not None:
+        return {"kind": r.frame.kind, "file": r.frame.file, "recording": r.frame.recording or None,
+                "description": r.frame_text()}
+    return {"kind": "registered" if r.result.registered else "none", "file": None, "recording": None,
+            "description": r.frame_text()}
+
+
 def iteration_of(trial: Path, cache: dict[Path, tuple[int, str]] | None = None) -> tuple[int, str]:
     """(learning iteration, lineage) of a plan trial: ``snake plan --correct`` writes both
     (``correction_iteration``, ``correction_lineage``: the trial id of iteration 0); a trial planned
@@ -234,6 +257,7 @@ def accuracy_json(rows: list[AccuracyRow]) -> dict[str, Any]:
         trials.append({
             "label": r.label, "recording": str(r.recording), "trial": str(r.trial),
             "registered": res.registered,
+            "frame": _frame_json(r),
             "robot_from_tracker": _transform_json(res.transform),
             "time_offset_s": res.time_offset_s,
             "points": {"total": int(r.measurement.t.size + max(r.measurement.dropped - int((~r.measurement.ok).sum()), 0)),
@@ -324,9 +348,11 @@ def render_table(doc: dict[str, Any]) -> None:
     from snakecli.cli.common import print_table
 
     if doc["mode"] == "accuracy":
+        frames = list(dict.fromkeys(t["frame"]["description"] for t in doc["trials"]))
         tab = Table(title="Accuracy: contour error to the desired path (mm; VVE mm²)",
                     caption="in/out: RMSE of the in-plane and out-of-plane parts; track: RMSE of the "
-                            "time-based tracking error ‖p(t) − r(t)‖ after time alignment")
+                            "time-based tracking error ‖p(t) − r(t)‖ after time alignment; robot frame: "
+                            + "; ".join(frames))
         for c in ("trial", "n", "RMSE", "VVE", "mean", "std", "median", "max", "in", "out", "track", "dropped"):
             tab.add_column(c, justify="left" if c == "trial" else "right")
         for t in doc["trials"]:
@@ -390,6 +416,7 @@ def register(app: typer.Typer) -> None:
         recordings: Annotated[list[str], typer.Argument(help="Measurement files (.mcap); globs allowed.")],
         trial: Annotated[Optional[list[Path]], typer.Option("--trial", help="Plan trial(s): one for all recordings or one each (default: each recording's own trial, found by its stored path).")] = None,
         no_register: Annotated[bool, typer.Option("--no-register", help="Accuracy: the recording is in the robot frame already.")] = False,
+        frame: Annotated[Optional[Path], typer.Option("--frame", help="Accuracy in the robot frame through this known tracker-to-robot frame instead of a rigid best fit per recording: a calibrated profile (its calibration.tracker_frames, from snake calibrate fit) or a frame file (robot_from_tracker: rotation, translation_mm).")] = None,
         repeatability: Annotated[bool, typer.Option("--repeatability", help="Compare trials with reference trials instead of the desired path.")] = False,
         reference: Annotated[Optional[list[str]], typer.Option("--reference", help="Reference recording(s) for --repeatability: one for all or one each (default: the first recording).")] = None,
         match: Annotated[str, typer.Option("--match", help="Repeatability correspondence: time (since motion start) or arclength.")] = "time",
@@ -409,6 +436,16 @@ def register(app: typer.Typer) -> None:
             raise InputError(f"--match {match!r}: allowed: time, arclength")
         if align not in ("fit", "onset"):
             raise InputError(f"--align {align!r}: allowed: fit, onset")
+        known = None
+        if frame is not None:
+            if repeatability:
+                raise InputError("--frame applies to accuracy; --repeatability compares recordings in the tracker's frame")
+            if no_register:
+                raise InputError("--frame and --no-register exclude each other: --frame maps the recording by a known "
+                                 "frame, --no-register takes it as in the robot frame already")
+            from snakecli.io.frame import read_frame
+
+            known = read_frame(frame)
         recs = expand(recordings)
         if not recs:
             raise InputError("no recordings given")
@@ -432,7 +469,8 @@ def register(app: typer.Typer) -> None:
             loaded = read_measurements(recs)
             ms = [loaded[p] for p in recs]
             trials, warnings = pair_trials(ms, trial, force=force)
-            rows = evaluate_accuracy_files(ms, trials, register=not no_register, time_offset=time_offset, align=align)
+            rows = evaluate_accuracy_files(ms, trials, register=not no_register, time_offset=time_offset, align=align,
+                                           frame=known)
             doc = accuracy_json(rows)
             csv_text = accuracy_csv(rows) if csv else None
         for w in warnings:

@@ -215,7 +215,7 @@ def simulate_cmd(
     breaks = tuple(_parse_break(b) for b in beam_break or [])
     export_to = _check_exports(export_to, force=force)
     output = _claim_recording(output, force)
-    tip_t, tip_p, kind = load_tip_source(source)
+    tip_t, tip_p, kind, station = load_tip_source(source, station=True)
     drawn = seed is None
     if drawn:  # draw one and record it, so that this recording can be made again
         import secrets
@@ -225,7 +225,7 @@ def simulate_cmd(
         tip_t, tip_p, seed=seed,
         model=TrackerModel(rate_hz=rate, noise_floor_mm=noise_um / 1000.0, noise_per_m_mm=noise_um_per_m / 1000.0),
         errors=RobotErrorModel(scatter_mm=scatter, bias_mm=bias), beam_breaks=breaks, pre_s=pre, post_s=post,
-        frame_seed=frame_seed,
+        frame_seed=frame_seed, centre_mm=station,
     )
     if sim.t.size == 0:
         raise InputError("the beam breaks cover the whole recording; nothing to write")
@@ -242,7 +242,8 @@ def simulate_cmd(
     meta.update(_copy_of(keys))
     fr = sim.tracker_from_robot
     truth = {"tracker_from_robot": {"rotation": fr.rotation.tolist(), "translation_mm": fr.translation.tolist()},
-             "clock_at_trial_start_s": sim.clock_at_trial_start, "frame_seed": frame_seed, **sim.info,
+             "clock_at_trial_start_s": sim.clock_at_trial_start, "frame_seed": frame_seed,
+             "station_point_mm": None if station is None else [float(v) for v in station], **sim.info,
              "beam_breaks": [[b.start_s, b.duration_s] for b in breaks]}
     from snakecli.io.files import all_or_none
 

@@ -47,6 +47,8 @@ def register(app: typer.Typer) -> None:
         force: Annotated[bool, typer.Option("--force", help="Replace the -o file even if it holds another kind of file or a plan of another trial.")] = False,
         correct: Annotated[Optional[Path], typer.Option("--correct", help="Learn from this recording of the last trial of PATH (iterative learning control): shift the setpoints by -gain x its filtered error, on top of that trial's correction.")] = None,
         gain: Annotated[float, typer.Option("--gain", help="--correct: the learning gain, 0 < gain <= 1.")] = 0.5,
+        frame: Annotated[Optional[Path], typer.Option("--frame", help="--correct: map the recording into the robot frame by this known tracker frame (a calibrated profile or a frame file, as evaluate --frame).", show_default="the profile's calibration frame, else registered")] = None,
+        register: Annotated[bool, typer.Option("--register", help="--correct: register the recording onto the desired path (a rigid best fit) even when the profile has a calibration frame.")] = False,
     ) -> None:
         """Plan PATH with the two-level method (or the iterative baseline) and write a trial MCAP."""
         from snakecli.cli.common import check_claim, claim, default_output, print_json
@@ -68,7 +70,9 @@ def register(app: typer.Typer) -> None:
 
             if method is not Method.two_level:
                 raise InputError("--correct plans with the two-level method only")
-            learning = prepare_correction(correct, path, text, gain=gain)
+            learning = prepare_correction(correct, path, text, gain=gain, frame=_correction_frame(prof, frame, register))
+        elif frame is not None or register:
+            raise InputError("--frame and --register apply to --correct only (the frame of the recording it learns from)")
         suffix = ".plan.mcap" if method is Method.two_level else ".iterative.mcap"
         out = output or default_output(path, suffix)
         # before planning: do not make a user wait to learn the folder is wrong or the file not ours to replace
@@ -111,6 +115,24 @@ def register(app: typer.Typer) -> None:
             print_json(summary)
         else:
             _render(summary)
+
+
+def _correction_frame(prof, frame: Path | None, register: bool):
+    """The known tracker frame --correct maps the recording by: ``--frame``, else the profile's
+    calibration frame (``calibration.tracker_frames``), else None (registered, as evaluate does by
+    default). ``--register`` asks for the registration."""
+    from snakecli.errors import InputError
+    from snakecli.io.frame import calibration_frame, read_frame
+
+    if frame is not None and register:
+        raise InputError("--frame and --register exclude each other: a known frame, or a rigid best fit per recording")
+    if register:
+        return None
+    if frame is not None:
+        return read_frame(frame)
+    if prof.calibration is None:
+        return None
+    return calibration_frame(prof.calibration, prof.source)
 
 
 def _run(method: "Method", robot, spec, tolerance, *, quiet: bool, lead_in: str = "curved", velocity: str = "euler",
@@ -195,6 +217,7 @@ def _render(s: dict) -> None:
         rows.append(("correction", f"iteration {corr['iteration']}, gain {corr['gain']:g}, offsets up to "
                      f"{corr['offset_max_mm']:.4f} mm; commanded tip peak {corr['commanded_peak_tip_speed_mm_s']:.3f} mm/s, "
                      f"{corr['commanded_peak_tip_acceleration_mm_s2']:.3f} mm/s²"))
+        rows.append(("correction frame", f"the error in the robot frame: {corr.get('frame', '?')}"))
     for k, v in rows:
         t.add_row(k, v)
     print_table(t)

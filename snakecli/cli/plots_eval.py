@@ -137,7 +137,7 @@ def accuracy_figures(rows: list[Any], outdir: Path, *, dpi: float = DPI) -> list
             ax.legend(loc="center", fontsize=8)
             ax.grid(True, alpha=0.3)
         fig.suptitle(f"{r.label}: recorded over desired path (contour error RMSE {sig(s.rmse, 3)} mm, "
-                     f"VVE {sig(s.vve, 3)} mm²)")
+                     f"VVE {sig(s.vve, 3)} mm²)\nrobot frame: {_frame_text(r)}", fontsize=11)
         fig.tight_layout()
         out.append(save(fig, outdir / f"{safe_name(r.label)}_path.png", dpi))
         fig, ax = plt.subplots(figsize=(8, 4))
@@ -145,7 +145,8 @@ def accuracy_figures(rows: list[Any], outdir: Path, *, dpi: float = DPI) -> list
         ax.plot(d.t, d.in_plane, lw=0.8, label="in-plane part")
         ax.plot(d.t, d.out_of_plane_abs, lw=0.8, label="out-of-plane part (|·|)")
         ax.plot(d.t, d.tracking, lw=0.8, ls=":", label="tracking error (time-based)")
-        ax.set_title(f"{r.label}: RMSE {sig(s.rmse, 3)} mm, VVE {sig(s.vve, 3)} mm², max {sig(s.max, 3)} mm")
+        ax.set_title(f"{r.label}: RMSE {sig(s.rmse, 3)} mm, VVE {sig(s.vve, 3)} mm², max {sig(s.max, 3)} mm\n"
+                     f"robot frame: {_frame_text(r)}", fontsize=10)
         ax.set_xlabel(axis_label("time since the trial's start", "s"))
         ax.set_ylabel(axis_label("error", "mm"))
         ax.legend(loc="best", fontsize=8)
@@ -153,6 +154,12 @@ def accuracy_figures(rows: list[Any], outdir: Path, *, dpi: float = DPI) -> list
         fig.tight_layout()
         out.append(save(fig, outdir / f"{safe_name(r.label)}_error.png", dpi))
     return out
+
+
+def _frame_text(row: Any) -> str:
+    """The row's frame (a known frame, the registration, or none), for the figures' titles."""
+    text = getattr(row, "frame_text", None)
+    return text() if callable(text) else ("registered onto the desired path" if row.result.registered else "as recorded")
 
 
 def repeat_file_name(row: Any) -> str:

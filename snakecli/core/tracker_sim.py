@@ -117,13 +117,16 @@ def simulate_tracker(tip_t: np.ndarray, tip_position: np.ndarray, *, seed: int |
                      model: TrackerModel = TrackerModel(), errors: RobotErrorModel = RobotErrorModel(),
                      beam_breaks: tuple[BeamBreak, ...] = (), pre_s: float = 2.0, post_s: float = 1.0,
                      tracker_from_robot: Rigid | None = None, clock_start: float | None = None,
-                     frame_seed: int | None = None) -> SimulatedRecording:
+                     frame_seed: int | None = None, centre_mm: np.ndarray | None = None) -> SimulatedRecording:
     """Sample the tip (``tip_t`` (K,) s, ``tip_position`` (K, 3) mm robot frame) like an AT960.
 
     The tracker runs from ``pre_s`` before the trial's start to ``post_s`` after its end (the tip
     at rest there), with a random phase of its sampling grid. ``seed`` fixes every random choice;
     ``frame_seed``, when given, draws the tracker's placement separately, so trials simulated
-    with different seeds share one tracker frame (the instrument did not move between them).
+    with different seeds share one tracker frame (the instrument did not move between them) —
+    provided they share ``centre_mm`` too: the robot point the tracker is placed around (default
+    the mean of this trial's tip; give a point of the robot, e.g. its straight tool point, for a
+    frame that does not depend on the trial).
     """
     rng = np.random.default_rng(seed)
     tip_t = np.asarray(tip_t, dtype=float)
@@ -135,7 +138,8 @@ def simulate_tracker(tip_t: np.ndarray, tip_position: np.ndarray, *, seed: int |
     true = true + scatter_field(t - tip_t[0], errors.scatter_mm, rng, errors.scatter_period_s)
     true = true + bias_field(true, errors.bias_mm, errors.bias_length_mm)
     frame_rng = rng if frame_seed is None else np.random.default_rng(frame_seed)
-    frame = tracker_from_robot or random_tracker_frame(frame_rng, tip_position.mean(axis=0), model.distance_m)
+    centre = tip_position.mean(axis=0) if centre_mm is None else np.asarray(centre_mm, dtype=float)
+    frame = tracker_from_robot or random_tracker_frame(frame_rng, centre, model.distance_m)
     meas = frame.apply(true)
     dist_m = np.linalg.norm(meas, axis=1) / 1000.0
     sigma = model.noise_floor_mm + model.noise_per_m_mm * dist_m

@@ -77,7 +77,8 @@ def calibrate_from_files(trial: str | Path, recordings: list[str | Path], *, nam
         hm = hold_means(m.t, m.position, m.ok, holds)
         means.append(hm)
         recs.append({"file": str(path), "sha256": sha256_of(path), "holds": int(hm.hold.size),
-                     "points": int(hm.points.sum()), "outliers": int(hm.outliers.sum())})
+                     "points": int(hm.points.sum()), "outliers": int(hm.outliers.sum()),
+                     "tracker": {"format": m.meta.get("format"), "source_file": m.meta.get("source_file")}})
     usable = sum(int(h.hold.size) for h in means)
     try:
         res = fit_plant(lp.profile.robot, lp.profile.plant, delta, means)
@@ -104,6 +105,7 @@ def calibrate_from_files(trial: str | Path, recordings: list[str | Path], *, nam
         "parameters": [p.as_json() for p in res.parameters],
         "unobservable": [{"singular_value": b["singular_value"], "combination": b["combination"]} for b in res.blind],
         "evaluations": res.iterations,
+        "tracker_frames": _tracker_frames(res, recs),
     }
     if "compliance scale" in params:
         c = params["compliance scale"]
@@ -111,6 +113,20 @@ def calibrate_from_files(trial: str | Path, recordings: list[str | Path], *, nam
                                      "sigma": c.sigma / c.value ** 2 if c.value > 0 else None}
     text = profile_text_with(lp.profile.text, {"plant": plant_to_dict(plant), "calibration": _plain(record)})
     return text, record
+
+
+def _tracker_frames(res, recs: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """The fitted tracker-to-robot frame of each recording with its 1σ (README, "snake calibrate":
+    ``calibration.tracker_frames``; what ``snake evaluate --frame`` and ``plan --correct`` apply)."""
+    from snakecli.io.frame import frame_record
+
+    sigma = {p.name: p.sigma for p in res.parameters}
+    out = []
+    for r, (fr, rec) in enumerate(zip(res.frames, recs)):
+        srot = [sigma.get(f"frame {r + 1} rotation {a}", float("nan")) for a in "xyz"]
+        st = [sigma.get(f"frame {r + 1} translation {a}", float("nan")) for a in "xyz"]
+        out.append(frame_record(fr, np.array(srot), np.array(st), rec))
+    return out
 
 
 def _plain(x: Any) -> Any:

@@ -149,9 +149,12 @@ def load_reference(path: str | os.PathLike):
     return Reference.from_plan(read_plan_track(path))
 
 
-def load_tip_source(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray, str]:
+def load_tip_source(path: str | os.PathLike, *, station: bool = False):
     """True tip for the simulated tracker: ``/sim/tip`` of a simulation, else ``/plan/task`` of a
-    plan. Returns t (K,) s, position (K, 3) mm (robot frame) and the kind."""
+    plan. Returns t (K,) s, position (K, 3) mm (robot frame) and the kind; with ``station`` also
+    the robot point a tracker of the session is placed around: the straight tool point of the
+    file's profile (``profile.yaml`` attachment; None without one), the same for every trial of
+    one robot."""
     f = open_mcap(path, kind=("simulation", "plan"),
                   fields={"/sim/tip": ("t", "position"), "/plan/task": ("t", "position")})
     topic = "/sim/tip" if f.kind == "simulation" else "/plan/task"
@@ -165,5 +168,23 @@ def load_tip_source(path: str | os.PathLike) -> tuple[np.ndarray, np.ndarray, st
     keep = np.concatenate([[True], np.diff(t) > 0])
     if keep.sum() < 2:
         raise TrialFormatError(f"{path}: {topic} has fewer than 2 samples")
-    return t[keep], P[keep], f.kind
+    if not station:
+        return t[keep], P[keep], f.kind
+    return t[keep], P[keep], f.kind, _straight_tool_point(f)
+
+
+def _straight_tool_point(f) -> np.ndarray | None:
+    """(0, 0, straight length) of the profile attached to ``f``, mm; None when it has none or it
+    does not parse (the caller falls back to the trial's own tip)."""
+    from snakecli.errors import ProfileError
+    from snakecli.io.profile import parse_profile
+
+    data = f.attachments.get("profile.yaml")
+    if data is None:
+        return None
+    try:
+        prof = parse_profile(data.decode("utf-8"), source=f"{f.path}:profile.yaml")
+    except (ProfileError, UnicodeDecodeError):
+        return None
+    return np.array([0.0, 0.0, prof.robot.geometry.straight_length])
 

@@ -34,7 +34,9 @@ class AccuracyResult:
         error_vector: (n, 3) point minus its closest path point, robot frame, mm.
         path_arc: (n,) arc length of the closest path point along the desired path, mm.
         tracking: (n,) time-based tracking error ‖q(t) − r(t)‖, mm.
-        transform: robot_from_tracker used (identity with ``registered`` False).
+        transform: robot_from_tracker used: the registration's, the ``frame`` given, or the
+            identity (``registered`` False and no frame: the recording is in the robot frame).
+        frame_given: the transform is a known frame from outside the trial (``frame``), not fitted.
         time_offset_s: ``t_trial = t_recording − time_offset_s``.
         registration: details when registered.
         excluded: good points outside the path phase (before/after it, lead-in).
@@ -56,6 +58,7 @@ class AccuracyResult:
     registration: Registration | None
     excluded: int
     dropped: int
+    frame_given: bool = False
 
     def stats(self, which: str) -> ErrorStats:
         """Statistics of ``contour``, ``in_plane``, ``out_of_plane`` (magnitudes) or ``tracking``."""
@@ -76,7 +79,7 @@ class AccuracyResult:
 def evaluate_accuracy(t_rec: np.ndarray, p_rec: np.ndarray, reference: Reference, *,
                       register_frames: bool = True, time_offset_s: float | None = None,
                       align: str = "fit", dropped: int = 0, turns: int = 4, flips: bool = True,
-                      step_s: float = 1.0, f_scale_mm: float = 0.5) -> AccuracyResult:
+                      step_s: float = 1.0, f_scale_mm: float = 0.5, frame: Rigid | None = None) -> AccuracyResult:
     """Accuracy of a recording (good points only).
 
     Args:
@@ -86,11 +89,16 @@ def evaluate_accuracy(t_rec: np.ndarray, p_rec: np.ndarray, reference: Reference
         time_offset_s: fixed offset (``t_trial = t_rec − offset``); default estimated
             (``align`` ``fit`` or ``onset``, frame-free), then refined after registration.
         dropped: tracker-dropped count carried into the statistics.
+        frame: a known robot_from_tracker (a calibration's): the recording is mapped into the robot
+            frame by it, with no rigid best fit (``register_frames`` must be False); the time offset
+            is estimated and refined as without registration.
     """
     t_rec = np.asarray(t_rec, dtype=float)
     p_rec = np.asarray(p_rec, dtype=float)
     if t_rec.size < MIN_POINTS:
         raise EvaluationError(f"only {t_rec.size} good points in the recording (need {MIN_POINTS})")
+    if frame is not None and register_frames:
+        raise ValueError("a known frame and a registration exclude each other")
     fixed = time_offset_s is not None
     if not fixed:
         time_offset_s = estimate_time_offset(t_rec, p_rec, reference.t, reference.position, method=align).offset_s
@@ -102,10 +110,10 @@ def evaluate_accuracy(t_rec: np.ndarray, p_rec: np.ndarray, reference: Reference
         transform = reg.robot_from_tracker
         offset = time_offset_s if fixed else reg.time_offset_s
     else:
-        transform = Rigid.identity()
+        transform = Rigid.identity() if frame is None else frame
         sel0 = reference.on_path(t_rec - time_offset_s)
         offset = time_offset_s if fixed or not sel0.any() else refine_time_offset(
-            p_rec[sel0], t_rec[sel0], reference, time_offset_s)
+            transform.apply(p_rec[sel0]), t_rec[sel0], reference, time_offset_s)
     t_trial = t_rec - offset
     sel = reference.on_path(t_trial)
     if np.count_nonzero(sel) < MIN_POINTS:
@@ -118,5 +126,5 @@ def evaluate_accuracy(t_rec: np.ndarray, p_rec: np.ndarray, reference: Reference
         t=ts, position=q, index=np.nonzero(sel)[0], contour=ce.closest.distance, in_plane=ce.in_plane,
         out_of_plane=ce.out_of_plane, error_vector=ce.vector, path_arc=ce.closest.arc_length, tracking=tracking,
         transform=transform, registered=register_frames, time_offset_s=float(offset), registration=reg,
-        excluded=int(t_rec.size - np.count_nonzero(sel)), dropped=int(dropped),
+        excluded=int(t_rec.size - np.count_nonzero(sel)), dropped=int(dropped), frame_given=frame is not None,
     )
