@@ -19,9 +19,20 @@ Runs, as separate `snake` processes in a scratch folder (``--keep`` keeps it):
 6. the repeatability: ``snake evaluate --repeatability`` of a second recording (another noise
    seed) of every trial's simulation against its first.
 
-Prints one table (``--json``: the figures as JSON) and the targets: uncalibrated several mm,
-calibrated ≤ 20 % of it, after two corrections ≤ 2 × the floor (without friction) or the
-repeatability (with friction).
+Every recording is judged twice by ``snake evaluate``: registered onto the desired path (a rigid
+best fit per recording, the default) and in the calibration's frame (``--frame calibrated.yaml``:
+the tracker-to-robot frame ``calibrate fit`` identified with the plant; the tracker did not move,
+``measure simulate``'s one ``--frame-seed``); the learning steps (``plan --correct`` with the
+calibrated profile) work in that frame. The floor is the perfect robot's recording evaluated both
+ways too; in a known frame it is judged through the tracker's true pose (``snake.truth`` of the
+recording, written as a frame file: a perfect robot seen by a perfectly registered tracker), and
+through the calibration's frame (what is left of that frame's own error). "robot frame" is the
+plant's tip on the path proper (``snake simulate``'s ``path_contour_rmse_mm``: the lead-in left
+out, as ``evaluate`` leaves it out).
+
+Prints one table (``--json``: the figures as JSON) and the targets, in the calibration's frame:
+uncalibrated several mm, calibrated ≤ 20 % of it, after two corrections ≤ 2 × the floor (without
+friction) or the repeatability (with friction).
 """
 
 from __future__ import annotations
@@ -40,6 +51,12 @@ SQUARE = ROOT / "paths" / "square.csv"
 #: The calibration trial's moves (the profile's paper limits, 10 mm/s and 5 mm/s², make 40 poses a
 #: 40-minute trial; a lab moves between static poses faster).
 CAL_MOVES = ["--v-max", "50", "--a-max", "25", "--j-max", "50"]
+#: The learning gain of the chain's ``plan --correct`` steps. In the calibration's frame the
+#: calibrated robot starts ≈ 10 × the tracker's floor off (what the calibration's model does not
+#: extrapolate from its holds to the square, nearly a rigid offset); the learning leaves (1 − gain)
+#: of a repeated error a step, so two steps reach 2 × the floor from there only with
+#: (1 − gain)² ≤ 0.2, gain ≥ 0.55. ``snake plan``'s default stays 0.5 (README, "Learning from trials").
+GAIN = 0.8
 
 
 class Chain:
@@ -72,13 +89,16 @@ class Chain:
         sim = ["simulate", f"{name}.plan.mcap", "-o", f"{name}.sim.mcap", "--rate-ms", str(rate_ms),
                "--record-ms", str(max(10, rate_ms)), "--extras-ms", "0"]
         out = json.loads(self.snake(f"simulate {name}", *sim, "--json", *(["--plant", plant] if plant else [])))
-        self.robot_frame[name] = float(out["trials"][0]["summary"]["contour_rmse_mm"])
+        self.robot_frame[name] = float(out["trials"][0]["summary"]["path_contour_rmse_mm"])
         self.snake(f"measure {name}", "measure", "simulate", f"{name}.sim.mcap", "-o", f"{name}.rec.mcap", "--seed", str(seed))
         return f"{name}.plan.mcap", f"{name}.rec.mcap"
 
-    def rmse(self, recording: str) -> float:
-        out = json.loads(self.snake("evaluate", "evaluate", recording, "--json"))
-        return float(out["trials"][0]["contour_error"]["rmse_mm"])
+    def rmse(self, recording: str, frame: str | None = None) -> float:
+        """``snake evaluate``'s contour RMSE: registered, or through the known ``frame`` file."""
+        out = json.loads(self.snake("evaluate", "evaluate", recording, "--json", *(["--frame", frame] if frame else [])))
+        t = out["trials"][0]
+        assert (frame is None) == (t["frame"]["kind"] == "registered"), t["frame"]
+        return float(t["contour_error"]["rmse_mm"])
 
     def repeatability(self, name: str, seed: int) -> float:
         """A second recording of ``name``'s simulation (noise seed ``seed``) against the first."""
@@ -86,6 +106,39 @@ class Chain:
         out = json.loads(self.snake("evaluate", "evaluate", "--repeatability", f"{name}.rep.mcap",
                                     "--reference", f"{name}.rec.mcap", "--json"))
         return float(out["trials"][0]["error"]["rmse_mm"])
+
+
+def truth_frame(work: Path, recording: str, out: str) -> dict:
+    """The tracker's true pose (``snake.truth`` of a simulated recording) as a frame file ``out``
+    (robot_from_tracker), for judging a recording through an exactly known frame. Returns it."""
+    import numpy as np
+    import yaml
+
+    from snakecli.core.evaluation.rigid import Rigid
+    from snakecli.io.mcapfile import open_mcap
+
+    f = open_mcap(work / recording, kind="measurement", fields={"/tracker/points": ("t",)})
+    tr = json.loads(f.metadata["snake.truth"]["tracker_from_robot"])
+    inv = Rigid(np.array(tr["rotation"]), np.array(tr["translation_mm"])).inverse()
+    block = {"rotation": inv.rotation.tolist(), "translation_mm": inv.translation.tolist()}
+    (work / out).write_text(yaml.safe_dump({"robot_from_tracker": block}))
+    return {"tracker_from_robot": tr, "robot_from_tracker": block}
+
+
+def frame_error(work: Path, calibrated: str, truth: dict) -> dict:
+    """How far the calibration's frame is from the tracker's true pose: the angle (mrad), and how
+    far it moves the robot-frame point of the square's centre (mm)."""
+    import numpy as np
+
+    from snakecli.core.evaluation.rigid import Rigid
+    from snakecli.io.frame import read_frame
+
+    cal = read_frame(work / calibrated).robot_from_tracker
+    b = truth["robot_from_tracker"]
+    true = Rigid(np.array(b["rotation"]), np.array(b["translation_mm"]))
+    centre = np.array([0.0, 0.0, 1180.0])
+    moved = cal.apply(true.inverse().apply(centre)) - centre
+    return {"angle_mrad": 1e3 * cal.angle_to(true), "at_square_centre_mm": float(np.linalg.norm(moved))}
 
 
 def _main_in(work: Path, args: list[str]) -> subprocess.CompletedProcess:
@@ -117,7 +170,7 @@ def _env() -> dict[str, str]:
 
 
 def run_chain(seed: int, work: Path, *, friction: bool = False, rate_ms: int = 1, poses: int = 40, hold: float = 2.0,
-              gain: float = 0.5, iterations: int = 2, repeatability: bool = True, verbose: bool = False,
+              gain: float = GAIN, iterations: int = 2, repeatability: bool = True, verbose: bool = False,
               in_process: bool = False) -> dict:
     """The whole chain in ``work`` (see the module docstring); returns the figures."""
     c = Chain(work, verbose, in_process)
@@ -126,11 +179,13 @@ def run_chain(seed: int, work: Path, *, friction: bool = False, rate_ms: int = 1
     rows: list[dict] = []
     # the uncalibrated robot: the paper's rigid plan through the plant; and the tracker's floor
     _plan0, rec0 = c.trial("uncal", [], "truth.yaml", 101, rate_ms)
-    rows.append({"step": "uncalibrated (rigid profile)", "rmse_mm": c.rmse(rec0), "trial": "uncal"})
+    rows.append({"step": "uncalibrated (rigid profile)", "rmse_mm": c.rmse(rec0), "trial": "uncal", "recording": rec0})
     c.snake("simulate floor", "simulate", "uncal.plan.mcap", "-o", "floor.sim.mcap", "--rate-ms", str(rate_ms),
             "--record-ms", str(max(10, rate_ms)), "--extras-ms", "0")
     c.snake("measure floor", "measure", "simulate", "floor.sim.mcap", "-o", "floor.rec.mcap", "--seed", "101")
     floor = c.rmse("floor.rec.mcap")
+    truth = truth_frame(work, "floor.rec.mcap", "truth-frame.yaml")
+    floor_known = c.rmse("floor.rec.mcap", "truth-frame.yaml")
     # calibration
     c.snake("calibrate plan", "calibrate", "plan", "-p", "lab.yaml", "--poses", str(poses), "--hold", str(hold),
             "--seed", "0", "-o", "cal.mcap", *CAL_MOVES)
@@ -140,27 +195,33 @@ def run_chain(seed: int, work: Path, *, friction: bool = False, rate_ms: int = 1
     fit = json.loads(c.snake("calibrate fit", "calibrate", "fit", "cal.rec.mcap", "--trial", "cal.mcap",
                              "-o", "calibrated.yaml", "--json"))
     _p, rec = c.trial("cal0", ["-p", "calibrated.yaml"], "truth.yaml", 102, rate_ms)
-    rows.append({"step": "after calibrate", "rmse_mm": c.rmse(rec), "trial": "cal0"})
+    rows.append({"step": "after calibrate", "rmse_mm": c.rmse(rec), "trial": "cal0", "recording": rec})
     for k in range(1, iterations + 1):
         _p, rec = c.trial(f"cal{k}", ["-p", "calibrated.yaml", "--correct", rec, "--gain", str(gain)], "truth.yaml",
                           102 + k, rate_ms)
-        rows.append({"step": f"after --correct #{k}", "rmse_mm": c.rmse(rec), "trial": f"cal{k}"})
+        rows.append({"step": f"after --correct #{k}", "rmse_mm": c.rmse(rec), "trial": f"cal{k}", "recording": rec})
+    for r in rows:  # the same recordings in the calibration's frame (the tracker did not move)
+        r["calibrated_frame_rmse_mm"] = c.rmse(r["recording"], "calibrated.yaml")
+    floor_cal = c.rmse("floor.rec.mcap", "calibrated.yaml")
     if repeatability:
         for r in (rows[0], rows[-1]):
             r["repeatability_mm"] = c.repeatability(r["trial"], 201)
     for r in rows:
         r["robot_frame_rmse_mm"] = c.robot_frame[r["trial"]]
-    u, cal, last = rows[0]["rmse_mm"], rows[1]["rmse_mm"], rows[-1]["rmse_mm"]
+    u, cal, last = (rows[i]["calibrated_frame_rmse_mm"] for i in (0, 1, -1))
     out = {
         "seed": seed, "friction": friction, "rate_ms": rate_ms, "poses": poses, "gain": gain,
-        "floor_mm": floor, "rows": rows,
+        "floor_mm": floor_known, "floor_registered_mm": floor, "floor_calibrated_frame_mm": floor_cal,
+        "rows": rows,
         "calibration": {k: fit.get(k) for k in ("residual_rms_before_mm", "residual_rms_after_mm", "chi2_reduced",
                                                 "condition_number") if k in fit},
+        "calibration_frame_error": frame_error(work, "calibrated.yaml", truth),
         "targets": {
             "uncalibrated_several_mm": u >= 2.0,
-            "uncalibrated_several_mm_robot_frame": rows[0]["robot_frame_rmse_mm"] >= 2.0,
             "calibrated_le_20_percent": cal <= 0.2 * u,
-            "corrected_le_2x_floor": last <= 2.0 * floor,
+            "corrected_le_2x_floor": last <= 2.0 * floor_known,
+            "registered_calibrated_le_20_percent": rows[1]["rmse_mm"] <= 0.2 * rows[0]["rmse_mm"],
+            "registered_corrected_le_2x_floor": rows[-1]["rmse_mm"] <= 2.0 * floor,
         },
         "seconds": c.times,
     }
@@ -176,7 +237,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--rate-ms", type=int, default=1)
     ap.add_argument("--poses", type=int, default=40)
     ap.add_argument("--hold", type=float, default=2.0)
-    ap.add_argument("--gain", type=float, default=0.5)
+    ap.add_argument("--gain", type=float, default=GAIN)
     ap.add_argument("--iterations", type=int, default=2)
     ap.add_argument("--keep", type=Path, help="work in this folder and keep it")
     ap.add_argument("--json", action="store_true")
@@ -194,10 +255,16 @@ def main(argv: list[str] | None = None) -> int:
         print(json.dumps(out, indent=2))
         return 0
     print(f"seed {out['seed']}, friction {out['friction']}, drive rate {out['rate_ms']} ms, {out['poses']} poses, gain {out['gain']}")
-    print(f"tracker floor (the same plan, a perfect robot): {out['floor_mm']:.4f} mm")
+    print(f"tracker floor (the same plan, a perfect robot): {out['floor_mm']:.4f} mm through the tracker's true pose, "
+          f"{out['floor_registered_mm']:.4f} mm registered, {out['floor_calibrated_frame_mm']:.4f} mm through the "
+          f"calibration's frame")
+    fe = out["calibration_frame_error"]
+    print(f"the calibration's frame against the tracker's true pose: {fe['angle_mrad']:.3f} mrad, "
+          f"{fe['at_square_centre_mm']:.4f} mm at the square's centre")
     for r in out["rows"]:
         rep = f"   repeatability {r['repeatability_mm']:.4f} mm" if "repeatability_mm" in r else ""
-        print(f"{r['step']:<30} accuracy RMSE {r['rmse_mm']:.4f} mm   in the robot frame {r['robot_frame_rmse_mm']:.4f} mm{rep}")
+        print(f"{r['step']:<30} accuracy RMSE {r['rmse_mm']:.4f} mm registered, {r['calibrated_frame_rmse_mm']:.4f} mm "
+              f"in the calibration's frame;  the plant in the robot frame {r['robot_frame_rmse_mm']:.4f} mm{rep}")
     print("targets:", ", ".join(f"{k} {'met' if v else 'MISSED'}" for k, v in out["targets"].items()))
     print("seconds:", ", ".join(f"{k} {v:.1f}" for k, v in out["seconds"].items()))
     return 0

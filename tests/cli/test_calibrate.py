@@ -25,13 +25,16 @@ def lab(tmp_path_factory):
     return d
 
 
-def _record(d, trial, seed=1):
+def _record(d, trial, seed=1, tracker=None):
+    """A recording of the plant's holds; ``tracker`` (a dict) gets the simulated tracker's true pose."""
     lp = read_plan(trial)
     holds = [tuple(h) for h in lp.plan.info["calibration"]["holds_s"]]
     truth = load_plant_file(d / "truth.yaml").plant
     t, tip = hold_tip_path(lp.plan, holds, lp.profile.robot, truth)
     rec = d / f"rec{seed}.mcap"
-    write_recording(rec, trial, t, tip, seed=seed)
+    sim = write_recording(rec, trial, t, tip, seed=seed)
+    if tracker is not None:
+        tracker["frame"] = sim.tracker_from_robot
     return rec
 
 
@@ -46,7 +49,8 @@ def test_plan_then_fit_writes_a_calibrated_profile(lab, capsys):
     assert len(cal["holds_s"]) == 28 and all(b - a == pytest.approx(2.0, abs=0.15) for a, b in cal["holds_s"])  # whole periods
     lim = np.degrees(lp.profile.robot.geometry.joint_limit)
     assert np.degrees(np.abs(lp.plan.joint_angle).max()) <= lim
-    rec = _record(lab, trial)
+    tracker: dict = {}
+    rec = _record(lab, trial, tracker=tracker)
     out = lab / "calibrated.yaml"
     assert main(["calibrate", "fit", str(rec), "--trial", str(trial), "-o", str(out), "--json"]) == 0
     r = json.loads(capsys.readouterr().out)
@@ -73,6 +77,24 @@ def test_plan_then_fit_writes_a_calibrated_profile(lab, capsys):
     assert prof.calibration["recordings"][0]["file"] == str(rec)
     assert len(prof.calibration["residual_per_pose_after_mm"]) == 28
     assert yaml.safe_load(out.read_text())["name"] == "snake24"
+    # the tracker-to-robot frame, written with the recording it belongs to, is the simulated
+    # tracker's true pose within its reported 1σ (3σ a component), and its robot_from_tracker is
+    # the fitted tracker_from_robot's inverse (what evaluate --frame reads)
+    from scipy.spatial.transform import Rotation
+
+    from snakecli.io.frame import read_frame
+    from tests.core.test_calibration import assert_frame_within_sigma
+
+    (fr,) = prof.calibration["tracker_frames"]
+    assert fr["recording"] == str(rec) and fr["sha256"] == prof.calibration["recordings"][0]["sha256"]
+    assert fr["tracker"]["format"] == "simulated-at960"
+    tfr = fr["tracker_from_robot"]
+    fitted = (Rotation.from_rotvec(tfr["rotation_vector_rad"]).as_matrix(), np.array(tfr["translation_mm"]))
+    assert_frame_within_sigma(fitted, tracker["frame"], tfr["rotation_vector_sigma_rad"], tfr["translation_sigma_mm"])
+    known = read_frame(out)
+    assert known.kind == "calibration" and known.recording == str(rec)
+    p = np.array([[0.0, 0.0, 1235.0], [50.0, -40.0, 1150.0]])
+    np.testing.assert_allclose(known.robot_from_tracker.apply(p @ fitted[0].T + fitted[1]), p, atol=1e-6)
     # the calibrated profile plans like any other
     assert main(["calibrate", "plan", "-p", str(out), "--poses", "3", "-o", str(lab / "again.mcap"), *FAST]) == 0
 

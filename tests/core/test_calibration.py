@@ -49,12 +49,16 @@ def test_hold_means_drop_the_settling_part_and_outliers():
     assert hm.sem[0] == pytest.approx(0.01 / np.sqrt(hm.points[0]), rel=0.3)
 
 
-def _calibration_data(robot, truth, prior, *, poses=40, seed=1, rec_seed=5):
+def _calibration_data(robot, truth, prior, *, poses=40, seed=1, rec_seed=5, tracker=None):
+    """(delta, hold means, chosen poses); ``tracker``, a dict, gets the simulated recording's true
+    tracker_from_robot under ``"frame"``."""
     fast = replace(robot, limits=replace(robot.limits, v_max=50.0, a_max=25.0, j_max=50.0))
     ps = choose_poses(fast, prior, poses, seed)
     plan, holds = calibration_plan(fast, ps.poses, 2.0)
     t, tip = hold_tip_path(plan, holds, fast, truth)
     rec = simulate_tracker(t, tip, seed=rec_seed)
+    if tracker is not None:
+        tracker["frame"] = rec.tracker_from_robot
     idx = np.searchsorted(plan.t, [a + 1e-9 for a, _b in holds])
     delta = cable_displacements(plan.motor_position[idx], robot.actuation)
     return delta, hold_means(rec.t, rec.position, np.ones(rec.t.size, bool), holds), ps
@@ -64,7 +68,8 @@ def _calibration_data(robot, truth, prior, *, poses=40, seed=1, rec_seed=5):
 def test_calibration_recovers_a_random_plant(robot, seed):
     drawn = random_plant(robot, seed)
     truth, prior = drawn.truth, drawn.known
-    delta, hm, ps = _calibration_data(robot, truth, prior, seed=seed)
+    tracker: dict = {}
+    delta, hm, ps = _calibration_data(robot, truth, prior, seed=seed, tracker=tracker)
     assert ps.condition < 1e4
     res = fit_plant(robot, prior, delta, [hm])
     P = {p.name: p for p in res.parameters}
@@ -89,6 +94,28 @@ def test_calibration_recovers_a_random_plant(robot, seed):
     rms_after = np.sqrt(np.mean(res.residual_after ** 2))
     assert rms_before > 0.5 and rms_after < 0.02  # most of a millimetre before, the tracker's noise after
     assert not res.rigid
+    # the tracker-to-robot frame, fitted with the plant, is the simulated tracker's true pose within
+    # its reported uncertainty (every rotation-vector and translation component within 3σ)
+    assert_frame_within_sigma(res.frames[0], tracker["frame"], [P[f"frame 1 rotation {a}"].sigma for a in "xyz"],
+                              [P[f"frame 1 translation {a}"].sigma for a in "xyz"])
+
+
+def assert_frame_within_sigma(fitted, true, sigma_rotvec, sigma_t, k: float = 3.0):
+    """A fitted tracker_from_robot (R, t) against the true one (a Rigid), component by component
+    in the fit's own parameters (rotation vector rad, translation mm) within k σ; the σ are no
+    padding either (each below 5 mrad and 0.5 mm: the frame is measured, not assumed)."""
+    from scipy.spatial.transform import Rotation
+
+    R, t = fitted
+    rv = Rotation.from_matrix(R).as_rotvec()
+    rv_true = Rotation.from_matrix(true.rotation).as_rotvec()
+    angle = np.linalg.norm(rv_true)
+    if angle > 0 and np.linalg.norm(rv - rv_true) > 1.0:  # the same rotation written the other way round π
+        rv_true = rv_true * (1.0 - 2.0 * np.pi / angle)
+    s_rv, s_t = np.asarray(sigma_rotvec), np.asarray(sigma_t)
+    assert np.all(s_rv < 5e-3) and np.all(s_t < 0.5), (s_rv, s_t)
+    assert np.all(np.abs(rv - rv_true) <= k * s_rv), ((rv - rv_true) / s_rv)
+    assert np.all(np.abs(t - true.translation) <= k * s_t), ((t - true.translation) / s_t)
 
 
 def test_a_pure_geometry_plant_gets_no_elasticity(robot, rng):
