@@ -145,8 +145,7 @@ def accuracy_figures(rows: list[Any], outdir: Path, *, dpi: float = DPI) -> list
         ax.plot(d.t, d.in_plane, lw=0.8, label="in-plane part")
         ax.plot(d.t, d.out_of_plane_abs, lw=0.8, label="out-of-plane part (|·|)")
         ax.plot(d.t, d.tracking, lw=0.8, ls=":", label="tracking error (time-based)")
-        ax.set_title(f"{r.label}: RMSE {sig(s.rmse, 3)} mm, VVE {sig(s.vve, 3)} mm², max {sig(s.max, 3)} mm\n"
-                     f"robot frame: {_frame_text(r)}", fontsize=10)
+        ax.set_title(f"{r.label}: RMSE {sig(s.rmse, 3)} mm, VVE {sig(s.vve, 3)} mm², max {sig(s.max, 3)} mm")
         ax.set_xlabel(axis_label("time since the trial's start", "s"))
         ax.set_ylabel(axis_label("error", "mm"))
         ax.legend(loc="best", fontsize=8)

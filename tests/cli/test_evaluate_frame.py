@@ -10,6 +10,7 @@ tracker's noise; a rigid best fit per recording would hide most of it.
 from __future__ import annotations
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -160,3 +161,20 @@ def test_frame_options_that_exclude_each_other(rig, capsys, tmp_path):
         err = capsys.readouterr().err
         assert message in err and err.count("\n") == 1, err
     assert not (tmp_path / "p.mcap").exists()
+
+
+def test_the_path_figure_names_the_frame(rig, capsys, monkeypatch, tmp_path):
+    import snakecli.cli.figures as figures
+
+    got: dict[str, object] = {}
+
+    def keep(fig, path, dpi):
+        got[Path(path).name] = fig
+        return Path(path)
+
+    monkeypatch.setattr(figures, "save", keep)
+    for extra, words in ((["--frame", str(rig / "frame.yaml")], "robot frame: frame file"),
+                         ([], "robot frame: registered onto the desired path")):
+        got.clear()
+        assert main(["evaluate", str(rig / "r.mcap"), "--plot", str(tmp_path), *extra]) == 0
+        assert words in got["r_path.png"]._suptitle.get_text()
