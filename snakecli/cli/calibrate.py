@@ -91,6 +91,11 @@ def _render(r: dict) -> None:
             continue
         t.add_row(p["name"], f"{p['value']:.5g}", f"{p['sigma']:.2g}", p["unit"])
     console.print(t)
+    for f in r.get("tracker_frames", []):
+        t = f["tracker_from_robot"]
+        srot = 1e3 * max(t["rotation_vector_sigma_rad"])
+        console.print(f"tracker frame of {f['recording']}: written to calibration.tracker_frames (± {srot:.2g} mrad, "
+                      f"± {max(t['translation_sigma_mm']):.2g} mm 1σ); snake evaluate --frame {r['output']} judges in it")
     if r.get("rigid_cables"):
         console.print("the data show no elasticity: the cables are written as rigid")
     for b in r["unobservable"]:

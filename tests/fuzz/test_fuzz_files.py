@@ -149,3 +149,16 @@ def test_mcap_contents(corpus, kind, topic_pick, index, field_pick, value, meta,
                     message=_message_edit(_topics(src)[topic_pick % len(_topics(src))], index, field_pick, value),
                     snake_meta=None if meta is None else {meta[0]: meta[1]})
         check(_command_for(kind, f, corpus, d), d)
+
+
+#: a frame file (evaluate --frame): the identity, which the fuzz mutates
+FRAME = b"robot_from_tracker:\n  rotation: [[1, 0, 0], [0, 1, 0], [0, 0, 1]]\n  translation_mm: [0.5, -2, 3]\n"
+
+
+@fuzz_settings(30)
+@given(steps=yaml_steps(), start=st.sampled_from(["frame"] * 8 + ["profile", "plant", "empty"]))
+def test_frame_files(corpus, steps, start):
+    with scratch() as d:
+        p = d / "frame.yaml"
+        p.write_bytes(apply(FRAME if start == "frame" else _seed(corpus, start), steps))
+        check(["evaluate", corpus.measurement, "--trial", corpus.trial, "--frame", p, "--json", "--csv", d / "e.csv"], d)
