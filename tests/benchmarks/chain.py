@@ -52,10 +52,11 @@ SQUARE = ROOT / "paths" / "square.csv"
 #: 40-minute trial; a lab moves between static poses faster).
 CAL_MOVES = ["--v-max", "50", "--a-max", "25", "--j-max", "50"]
 #: The learning gain of the chain's ``plan --correct`` steps. In the calibration's frame the
-#: calibrated robot starts ≈ 10 × the tracker's floor off (what the calibration's model does not
-#: extrapolate from its holds to the square, nearly a rigid offset); the learning leaves (1 − gain)
-#: of a repeated error a step, so two steps reach 2 × the floor from there only with
-#: (1 − gain)² ≤ 0.2, gain ≥ 0.55. ``snake plan``'s default stays 0.5 (README, "Learning from trials").
+#: calibrated robot starts 10–20 × the tracker's floor off (what the calibration's model does not
+#: carry over from its holds to the square, nearly a rigid offset, and the frame's own error); the
+#: learning leaves (1 − gain) of a repeated error a step, so two steps reach 2 × the floor from
+#: there only with (1 − gain)² ≤ 0.1–0.2, gain ≥ 0.55–0.7. ``snake plan``'s default stays 0.5
+#: (README, "The chain on a random plant").
 GAIN = 0.8
 
 
