@@ -13,6 +13,8 @@ import typer
 
 #: the most poses of a calibration trial (choosing 100 takes ~7 s, 500 took 150 s; the README's trial has 40)
 MAX_POSES = 100
+#: the largest one-sided approach step, deg per joint (the poses stay within 70 % of the 20° limits)
+MAX_APPROACH_DEG = 5.0
 
 calibrate_app = typer.Typer(name="calibrate", help="Calibrate the physical plant: plan a calibration trial, fit its recordings.",
                             no_args_is_help=True)
@@ -28,6 +30,7 @@ def plan_cmd(
     v_max: Annotated[Optional[float], typer.Option("--v-max", help="Tip speed limit of the moves, mm/s.", show_default="profile")] = None,
     a_max: Annotated[Optional[float], typer.Option("--a-max", help="Tip acceleration limit, mm/s².", show_default="profile")] = None,
     j_max: Annotated[Optional[float], typer.Option("--j-max", help="Tip jerk limit, mm/s³.", show_default="profile")] = None,
+    approach_deg: Annotated[float, typer.Option("--approach-deg", help="Approach every pose from one side: the last move into it is this many degrees per joint along one direction, so each cable's last motion (its friction state) is alike at every hold; 0: straight to each pose.")] = 0.0,
     json_out: Annotated[bool, typer.Option("--json", help="Print the summary as JSON on stdout.")] = False,
 ) -> None:
     """Write a plan trial that visits well-spread static poses and holds each."""
@@ -43,14 +46,19 @@ def plan_cmd(
         raise InputError(f"--seed {seed}: a seed is a whole number >= 0")
     if not 0.5 <= hold <= 60:
         raise InputError(f"--hold must be 0.5..60 s, got {hold:g}")
+    if not 0 <= approach_deg <= MAX_APPROACH_DEG:
+        raise InputError(f"--approach-deg must be 0..{MAX_APPROACH_DEG:g} degrees (the poses keep 30 % of the joint "
+                         f"limits free), got {approach_deg:g}")
     prof = with_limits(load_profile(profile), v_max=v_max, a_max=a_max, j_max=j_max)
     check_output(output)
-    s = write_calibration_trial(prof, output, poses=poses, hold_s=hold, seed=seed)
+    s = write_calibration_trial(prof, output, poses=poses, hold_s=hold, seed=seed, approach_deg=approach_deg)
     if json_out:
         print_json(s)
     else:
         typer.echo(f"wrote {output}: {s['poses']} poses held {hold:g} s, {s['duration_s']:.1f} s "
-                   f"({s['samples']} samples); identification Jacobian condition number {s['condition_number']:.3g}")
+                   f"({s['samples']} samples); identification Jacobian condition number {s['condition_number']:.3g}"
+                   + (f"; every pose approached from one side ({s['approach']['consistent_cables']} of "
+                      f"{s['approach']['cables']} cables end each approach moving the same way)" if "approach" in s else ""))
 
 
 @calibrate_app.command("fit")

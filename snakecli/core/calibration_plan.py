@@ -177,11 +177,54 @@ def _move(robot: Robot, a: np.ndarray, b: np.ndarray, T: float, t0: float = 0.0,
     return tl, th, np.outer(v, u), np.outer(acc, u)
 
 
+#: Directions tried for the one-sided approach: (cos ψ, sin ψ) on every section's two joints, ψ every 5°.
+APPROACH_ANGLES_DEG = np.arange(0.0, 360.0, 5.0)
+
+
+@dataclass(frozen=True)
+class Approach:
+    """The one-sided approach of every hold (``calibrate plan --approach-deg``): the last move
+    into each pose runs along ``direction`` (2n,) (per section (cos ψ, sin ψ), ψ = ``angle_deg``)
+    over ``step`` rad per unit, so every cable's last motion has the same sign at every hold
+    (its friction state alike); ``consistent`` cables keep their sign at all poses, ``margin`` is
+    the least |dL/ds| over the poses and cables, mm/rad."""
+
+    step: float
+    direction: np.ndarray
+    angle_deg: float
+    consistent: int
+    margin: float
+
+
+def one_sided_approach(robot: Robot, poses: np.ndarray, step: float) -> Approach:
+    """The approach direction for ``poses`` (P, 2n): of the :data:`APPROACH_ANGLES_DEG`, the one
+    whose cable rates J_L(θ)·s keep their straight-pose sign at every pose for the most cables,
+    with the largest least magnitude among those."""
+    cm = CableModel.of(robot.geometry, robot.cables)
+    J = cm.jacobian(np.asarray(poses, dtype=float))
+    J0 = cm.jacobian(np.zeros((1, robot.geometry.dof)))[0]
+    best = None
+    for deg in APPROACH_ANGLES_DEG:
+        a = np.radians(deg)
+        s = np.tile([np.cos(a), np.sin(a)], robot.geometry.sections)
+        r, r0 = J @ s, J0 @ s
+        same = np.all(np.sign(r) == np.sign(r0)[None], axis=0) & (np.abs(r0) > 0)
+        margin = float(np.min(np.abs(r))) if r.size else 0.0
+        key = (int(same.sum()), margin)
+        if best is None or key > best[0]:
+            best = (key, s, float(deg))
+    (consistent, margin), s, deg = best
+    return Approach(step=float(step), direction=s, angle_deg=deg, consistent=consistent, margin=margin)
+
+
 def calibration_plan(robot: Robot, poses: np.ndarray, hold_s: float,
-                     bounds: TrialBounds | None = None) -> tuple[Plan, list[tuple[float, float]]]:
+                     bounds: TrialBounds | None = None,
+                     approach: Approach | None = None) -> tuple[Plan, list[tuple[float, float]]]:
     """The trial visiting ``poses`` (P, 2n) from the straight start and holding each ``hold_s`` s
     (no longer than ``bounds``, default :class:`~snakecli.core.trajectory.TrialBounds`, checked
-    move by move before each one's samples are made).
+    move by move before each one's samples are made). With ``approach`` each pose is reached
+    from ``pose − step · direction`` (a second short move), so every hold is approached from one
+    side.
 
     Returns the plan (segment 2k is the move to pose k, 2k+1 its hold) and the hold windows
     [(start, end)] s.
@@ -193,13 +236,16 @@ def calibration_plan(robot: Robot, poses: np.ndarray, hold_s: float,
     t0 = 0.0
     holds = []
     for k, pose in enumerate(poses):
-        tl, th, thd, thdd = _move(robot, here, pose, T, t0 + n_hold * T, bounds)
-        ts.append(t0 + tl)
-        ths.append(th)
-        thds.append(thd)
-        thdds.append(thdd)
-        segs.append(np.full(tl.size, 2 * k))
-        t0 += tl[-1] if tl.size else 0.0
+        via = [pose] if approach is None or approach.step <= 0 else [pose - approach.step * approach.direction, pose]
+        for target in via:
+            tl, th, thd, thdd = _move(robot, here, target, T, t0 + n_hold * T, bounds)
+            ts.append(t0 + tl)
+            ths.append(th)
+            thds.append(thd)
+            thdds.append(thdd)
+            segs.append(np.full(tl.size, 2 * k))
+            t0 += tl[-1] if tl.size else 0.0
+            here = target
         tl = np.arange(1, n_hold + 1) * T
         ts.append(t0 + tl)
         ths.append(np.repeat(pose[None], n_hold, 0))

@@ -25,17 +25,24 @@ from snakecli.io.plant import plant_to_dict, profile_text_with
 from snakecli.io.profile import Profile
 
 
-def write_calibration_trial(profile: Profile, out: str | Path, *, poses: int, hold_s: float, seed: int) -> dict[str, Any]:
-    """Choose the poses, build the trial and write it; returns the summary (JSON-ready)."""
-    from snakecli.core.calibration_plan import calibration_plan, choose_poses
+def write_calibration_trial(profile: Profile, out: str | Path, *, poses: int, hold_s: float, seed: int,
+                            approach_deg: float = 0.0) -> dict[str, Any]:
+    """Choose the poses, build the trial and write it; returns the summary (JSON-ready).
+    ``approach_deg`` > 0: every hold approached from one side (README, "snake calibrate")."""
+    from snakecli.core.calibration_plan import calibration_plan, choose_poses, one_sided_approach
     from snakecli.core.plan import summarize
     from snakecli.io.trial import write_plan
 
     robot = profile.robot
     ps = choose_poses(robot, profile.plant, poses, seed)
-    plan, holds = calibration_plan(robot, ps.poses, hold_s, bounds=profile.bounds)
+    approach = one_sided_approach(robot, ps.poses, np.radians(approach_deg)) if approach_deg > 0 else None
+    plan, holds = calibration_plan(robot, ps.poses, hold_s, bounds=profile.bounds, approach=approach)
     cal = {"poses_rad": np.round(ps.poses, 12).tolist(), "holds_s": [[round(a, 6), round(b, 6)] for a, b in holds],
            "hold_s": hold_s, "seed": seed, "condition_number": ps.condition, "candidates": ps.candidates}
+    if approach is not None:
+        cal["approach"] = {"step_deg": float(approach_deg), "direction_deg": approach.angle_deg,
+                           "consistent_cables": approach.consistent, "cables": int(3 * robot.geometry.sections),
+                           "least_rate_mm_per_rad": approach.margin}
     plan = replace(plan, info={"calibration": cal})
     path_text = "# tool points of the calibration poses (snake calibrate plan)\nx,y,z\n" + "".join(
         f"{p[0]:.6f},{p[1]:.6f},{p[2]:.6f}\n" for p in plan.waypoints[1:])
@@ -44,7 +51,7 @@ def write_calibration_trial(profile: Profile, out: str | Path, *, poses: int, ho
     return {"output": str(out), "profile": profile.name, "poses": int(ps.poses.shape[0]), "hold_s": hold_s,
             "seed": seed, "condition_number": ps.condition, "duration_s": s["duration_s"], "samples": s["samples"],
             "peak_tip_speed_mm_s": s["peak_tip_speed_mm_s"], "peak_joint_angle_deg": s["peak_joint_angle_deg"],
-            "peak_motor_speed_rpm": s["peak_motor_speed_rpm"]}
+            "peak_motor_speed_rpm": s["peak_motor_speed_rpm"], **({"approach": cal["approach"]} if approach else {})}
 
 
 def calibrate_from_files(trial: str | Path, recordings: list[str | Path], *, name: str | None = None) -> tuple[str, dict[str, Any]]:

@@ -2,6 +2,7 @@
 
     python tests/benchmarks/chain.py --seed 11                 # the square, every step a real `snake` command
     python tests/benchmarks/chain.py --seed 11 --friction      # the same plant drawn with capstan friction
+    python tests/benchmarks/chain.py --seed 11 --friction --approach-deg 0.5   # … its calibration holds approached from one side
     python tests/benchmarks/chain.py --seed 11 --rate-ms 10 --poses 24 --keep /tmp/chain   # quicker
 
 Runs, as separate `snake` processes in a scratch folder (``--keep`` keeps it):
@@ -172,7 +173,7 @@ def _env() -> dict[str, str]:
 
 def run_chain(seed: int, work: Path, *, friction: bool = False, rate_ms: int = 1, poses: int = 40, hold: float = 2.0,
               gain: float = GAIN, iterations: int = 2, repeatability: bool = True, verbose: bool = False,
-              in_process: bool = False) -> dict:
+              in_process: bool = False, approach_deg: float = 0.0) -> dict:
     """The whole chain in ``work`` (see the module docstring); returns the figures."""
     c = Chain(work, verbose, in_process)
     c.snake("plant random", "plant", "random", "--seed", str(seed), "-o", "truth.yaml", "--known-profile", "lab.yaml",
@@ -189,7 +190,7 @@ def run_chain(seed: int, work: Path, *, friction: bool = False, rate_ms: int = 1
     floor_known = c.rmse("floor.rec.mcap", "truth-frame.yaml")
     # calibration
     c.snake("calibrate plan", "calibrate", "plan", "-p", "lab.yaml", "--poses", str(poses), "--hold", str(hold),
-            "--seed", "0", "-o", "cal.mcap", *CAL_MOVES)
+            "--seed", "0", "-o", "cal.mcap", *CAL_MOVES, "--approach-deg", str(approach_deg))
     c.snake("simulate cal", "simulate", "cal.mcap", "--plant", "truth.yaml", "-o", "cal.sim.mcap", "--rate-ms", str(rate_ms),
             "--record-ms", str(max(10, rate_ms)), "--extras-ms", "0")
     c.snake("measure cal", "measure", "simulate", "cal.sim.mcap", "-o", "cal.rec.mcap", "--seed", "7")
@@ -211,7 +212,7 @@ def run_chain(seed: int, work: Path, *, friction: bool = False, rate_ms: int = 1
         r["robot_frame_rmse_mm"] = c.robot_frame[r["trial"]]
     u, cal, last = (rows[i]["calibrated_frame_rmse_mm"] for i in (0, 1, -1))
     out = {
-        "seed": seed, "friction": friction, "rate_ms": rate_ms, "poses": poses, "gain": gain,
+        "seed": seed, "friction": friction, "rate_ms": rate_ms, "poses": poses, "gain": gain, "approach_deg": approach_deg,
         "floor_mm": floor_known, "floor_registered_mm": floor, "floor_calibrated_frame_mm": floor_cal,
         "rows": rows,
         "calibration": {k: fit.get(k) for k in ("residual_rms_before_mm", "residual_rms_after_mm", "chi2_reduced",
@@ -240,12 +241,13 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--hold", type=float, default=2.0)
     ap.add_argument("--gain", type=float, default=GAIN)
     ap.add_argument("--iterations", type=int, default=2)
+    ap.add_argument("--approach-deg", type=float, default=0.0, help="calibrate plan --approach-deg (one-sided holds)")
     ap.add_argument("--keep", type=Path, help="work in this folder and keep it")
     ap.add_argument("--json", action="store_true")
     ap.add_argument("-v", "--verbose", action="store_true")
     args = ap.parse_args(argv)
     kw = dict(friction=args.friction, rate_ms=args.rate_ms, poses=args.poses, hold=args.hold, gain=args.gain,
-              iterations=args.iterations, verbose=args.verbose)
+              iterations=args.iterations, verbose=args.verbose, approach_deg=args.approach_deg)
     if args.keep:
         args.keep.mkdir(parents=True, exist_ok=True)
         out = run_chain(args.seed, args.keep, **kw)

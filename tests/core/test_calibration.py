@@ -148,3 +148,26 @@ def test_rigid_prior_fits_the_geometry_only(robot):
     assert np.sqrt(np.mean(res.residual_after ** 2)) < 0.02
     P = {p.name: p for p in res.parameters}
     assert abs(P["tool offset error z"].value - 0.8) <= 3 * P["tool offset error z"].sigma
+
+
+def test_a_one_sided_approach_gives_every_hold_the_same_friction_state(robot):
+    """With --approach-deg every cable's last motion before each hold has the same sign at every
+    hold (the plant's friction state, from the plan's own motor records by the plant's rule),
+    straight moves leave them mixed."""
+    from snakecli.core.calibration_plan import one_sided_approach
+    from snakecli.core.plant_model import friction_directions
+
+    fast = replace(robot, limits=replace(robot.limits, v_max=50.0, a_max=25.0, j_max=50.0))
+    ps = choose_poses(fast, random_plant(robot, 11).known, 12, 3)
+    states = {}
+    for name, approach in (("direct", None), ("one side", one_sided_approach(fast, ps.poses, np.radians(0.5)))):
+        plan, holds = calibration_plan(fast, ps.poses, 2.0, approach=approach)
+        rate = cable_displacements(plan.motor_velocity.astype(float) * robot.actuation.counts_per_turn / 60.0,
+                                   robot.actuation)
+        state = friction_directions(rate)
+        idx = np.searchsorted(plan.t, [a + 1e-9 for a, _b in holds])
+        states[name] = state[idx]
+        # the holds themselves are where they were
+        np.testing.assert_allclose(plan.joint_angle[idx], ps.poses, atol=1e-12)
+    assert np.all(states["one side"] == states["one side"][0]) and np.all(states["one side"] != 0)
+    assert not np.all(states["direct"] == states["direct"][0])

@@ -52,6 +52,7 @@ OPTIONS = [
     ("calibrate plan", "--poses", "calibrate plan"), ("calibrate plan", "--hold", "calibrate plan"),
     ("calibrate plan", "--seed", "calibrate plan"), ("calibrate plan", "--v-max", "calibrate plan"),
     ("calibrate plan", "--a-max", "calibrate plan"), ("calibrate plan", "--j-max", "calibrate plan"),
+    ("calibrate plan", "--approach-deg", "calibrate plan"),
     ("log decode", "--node", "log decode"),
 ]
 #: numeric options not fuzzed, and why
