@@ -137,7 +137,7 @@ def accuracy_figures(rows: list[Any], outdir: Path, *, dpi: float = DPI) -> list
             ax.legend(loc="center", fontsize=8)
             ax.grid(True, alpha=0.3)
         fig.suptitle(f"{r.label}: recorded over desired path (contour error RMSE {sig(s.rmse, 3)} mm, "
-                     f"VVE {sig(s.vve, 3)} mm²)")
+                     f"VVE {sig(s.vve, 3)} mm²)\nrobot frame: {_frame_text(r)}", fontsize=11)
         fig.tight_layout()
         out.append(save(fig, outdir / f"{safe_name(r.label)}_path.png", dpi))
         fig, ax = plt.subplots(figsize=(8, 4))
@@ -153,6 +153,12 @@ def accuracy_figures(rows: list[Any], outdir: Path, *, dpi: float = DPI) -> list
         fig.tight_layout()
         out.append(save(fig, outdir / f"{safe_name(r.label)}_error.png", dpi))
     return out
+
+
+def _frame_text(row: Any) -> str:
+    """The row's frame (a known frame, the registration, or none), for the figures' titles."""
+    text = getattr(row, "frame_text", None)
+    return text() if callable(text) else ("registered onto the desired path" if row.result.registered else "as recorded")
 
 
 def repeat_file_name(row: Any) -> str:

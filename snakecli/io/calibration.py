@@ -25,17 +25,24 @@ from snakecli.io.plant import plant_to_dict, profile_text_with
 from snakecli.io.profile import Profile
 
 
-def write_calibration_trial(profile: Profile, out: str | Path, *, poses: int, hold_s: float, seed: int) -> dict[str, Any]:
-    """Choose the poses, build the trial and write it; returns the summary (JSON-ready)."""
-    from snakecli.core.calibration_plan import calibration_plan, choose_poses
+def write_calibration_trial(profile: Profile, out: str | Path, *, poses: int, hold_s: float, seed: int,
+                            approach_deg: float = 0.0) -> dict[str, Any]:
+    """Choose the poses, build the trial and write it; returns the summary (JSON-ready).
+    ``approach_deg`` > 0: every hold approached from one side (README, "snake calibrate")."""
+    from snakecli.core.calibration_plan import calibration_plan, choose_poses, one_sided_approach
     from snakecli.core.plan import summarize
     from snakecli.io.trial import write_plan
 
     robot = profile.robot
     ps = choose_poses(robot, profile.plant, poses, seed)
-    plan, holds = calibration_plan(robot, ps.poses, hold_s, bounds=profile.bounds)
+    approach = one_sided_approach(robot, ps.poses, np.radians(approach_deg)) if approach_deg > 0 else None
+    plan, holds = calibration_plan(robot, ps.poses, hold_s, bounds=profile.bounds, approach=approach)
     cal = {"poses_rad": np.round(ps.poses, 12).tolist(), "holds_s": [[round(a, 6), round(b, 6)] for a, b in holds],
            "hold_s": hold_s, "seed": seed, "condition_number": ps.condition, "candidates": ps.candidates}
+    if approach is not None:
+        cal["approach"] = {"step_deg": float(approach_deg), "direction_deg": approach.angle_deg,
+                           "consistent_cables": approach.consistent, "cables": int(3 * robot.geometry.sections),
+                           "least_rate_mm_per_rad": approach.margin}
     plan = replace(plan, info={"calibration": cal})
     path_text = "# tool points of the calibration poses (snake calibrate plan)\nx,y,z\n" + "".join(
         f"{p[0]:.6f},{p[1]:.6f},{p[2]:.6f}\n" for p in plan.waypoints[1:])
@@ -44,7 +51,7 @@ def write_calibration_trial(profile: Profile, out: str | Path, *, poses: int, ho
     return {"output": str(out), "profile": profile.name, "poses": int(ps.poses.shape[0]), "hold_s": hold_s,
             "seed": seed, "condition_number": ps.condition, "duration_s": s["duration_s"], "samples": s["samples"],
             "peak_tip_speed_mm_s": s["peak_tip_speed_mm_s"], "peak_joint_angle_deg": s["peak_joint_angle_deg"],
-            "peak_motor_speed_rpm": s["peak_motor_speed_rpm"]}
+            "peak_motor_speed_rpm": s["peak_motor_speed_rpm"], **({"approach": cal["approach"]} if approach else {})}
 
 
 def calibrate_from_files(trial: str | Path, recordings: list[str | Path], *, name: str | None = None) -> tuple[str, dict[str, Any]]:
@@ -77,7 +84,8 @@ def calibrate_from_files(trial: str | Path, recordings: list[str | Path], *, nam
         hm = hold_means(m.t, m.position, m.ok, holds)
         means.append(hm)
         recs.append({"file": str(path), "sha256": sha256_of(path), "holds": int(hm.hold.size),
-                     "points": int(hm.points.sum()), "outliers": int(hm.outliers.sum())})
+                     "points": int(hm.points.sum()), "outliers": int(hm.outliers.sum()),
+                     "tracker": {"format": m.meta.get("format"), "source_file": m.meta.get("source_file")}})
     usable = sum(int(h.hold.size) for h in means)
     try:
         res = fit_plant(lp.profile.robot, lp.profile.plant, delta, means)
@@ -104,6 +112,7 @@ def calibrate_from_files(trial: str | Path, recordings: list[str | Path], *, nam
         "parameters": [p.as_json() for p in res.parameters],
         "unobservable": [{"singular_value": b["singular_value"], "combination": b["combination"]} for b in res.blind],
         "evaluations": res.iterations,
+        "tracker_frames": _tracker_frames(res, recs),
     }
     if "compliance scale" in params:
         c = params["compliance scale"]
@@ -111,6 +120,20 @@ def calibrate_from_files(trial: str | Path, recordings: list[str | Path], *, nam
                                      "sigma": c.sigma / c.value ** 2 if c.value > 0 else None}
     text = profile_text_with(lp.profile.text, {"plant": plant_to_dict(plant), "calibration": _plain(record)})
     return text, record
+
+
+def _tracker_frames(res, recs: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """The fitted tracker-to-robot frame of each recording with its 1σ (README, "snake calibrate":
+    ``calibration.tracker_frames``; what ``snake evaluate --frame`` and ``plan --correct`` apply)."""
+    from snakecli.io.frame import frame_record
+
+    sigma = {p.name: p.sigma for p in res.parameters}
+    out = []
+    for r, (fr, rec) in enumerate(zip(res.frames, recs)):
+        srot = [sigma.get(f"frame {r + 1} rotation {a}", float("nan")) for a in "xyz"]
+        st = [sigma.get(f"frame {r + 1} translation {a}", float("nan")) for a in "xyz"]
+        out.append(frame_record(fr, np.array(srot), np.array(st), rec))
+    return out
 
 
 def _plain(x: Any) -> Any:
