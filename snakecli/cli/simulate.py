@@ -8,6 +8,7 @@ file is written atomically.
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import Annotated, Any, Optional
 
@@ -29,6 +30,20 @@ RECORD_MS = 10
 MAX_RATE_MS = 255
 #: the longest recording period of --record-ms and --extras-ms, ms (an hour; a longer one writes the ends only)
 MAX_RECORD_MS = 3_600_000
+
+
+
+#: The most via-point errors a table cell lists one by one (a calibration trial has one a pose).
+VIA_CELL_MAX = 8
+
+
+def _via_cell(errors: list[float]) -> str:
+    """The via-point errors for a table cell: each one for a short path, else their count, RMS and peak
+    (``--json`` has every one)."""
+    if len(errors) <= VIA_CELL_MAX:
+        return ", ".join(f"{e:.3g}" for e in errors) + " mm"
+    rms = math.sqrt(sum(e * e for e in errors) / len(errors))
+    return f"{len(errors)} points: RMS {rms:.3g}, peak {max(errors):.3g} mm"
 
 
 def parse_sections(text: str) -> tuple[int, ...]:
@@ -202,8 +217,6 @@ def _label(trial: Path, sim) -> str:
 
 
 def _clean(v: Any) -> Any:
-    import math
-
     if isinstance(v, float):
         return v if math.isfinite(v) else None
     if isinstance(v, dict):
@@ -214,8 +227,6 @@ def _clean(v: Any) -> Any:
 
 
 def _f(v: Any, fmt: str = ".4g", unit: str = "") -> str:
-    import math
-
     if v is None or (isinstance(v, float) and not math.isfinite(v)):
         return "—"
     return f"{v:{fmt}}{(' ' + unit) if unit else ''}"
@@ -285,7 +296,7 @@ def render(report: dict[str, Any], labels: list[str], sections: tuple[int, ...])
             t.add_row(label, *[_f(s.get("plant", {}).get(key), fmt, unit) for s in summaries])
         t.add_row("slack cables", *[", ".join(map(str, s.get("plant", {}).get("slack_cables", []))) or "none"
                                     for s in summaries])
-    t.add_row("via-point errors", *[", ".join(f"{e:.3g}" for e in s["via_point_errors_mm"]) + " mm" for s in summaries])
+    t.add_row("via-point errors", *[_via_cell(s["via_point_errors_mm"]) for s in summaries])
     t.add_row("simulation file", *[tr["output"] or "—" for tr in report["trials"]])
     print_table(t)
     comp = report["comparison"]

@@ -20,8 +20,13 @@ from snakecli.core.simulation import Simulation
 
 
 def via_errors(tip: np.ndarray, segment: np.ndarray, t: np.ndarray, waypoints: np.ndarray, t_rec: np.ndarray,
-                rec_segment: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                rec_segment: np.ndarray, *, ends: np.ndarray | None = None,
+                around: tuple[int, int] = (0, 1)) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Errors at the via points waypoints[j], j ≥ 1.
+
+    ``ends[j − 1]`` is the segment whose last record reaches via point j (default j − 1: a path's
+    segment j − 1 ends at its vertex j; a calibration trial's hold 2j − 1), and the closest
+    approach is sought over segments ends[j − 1] + around[0] … ends[j − 1] + around[1].
 
     Returns (turn, closest, times): ``turn`` (V,) mm is the distance from the via point to the
     tip at the record that ends segment j−1 (where the motion turns toward the next point: a
@@ -32,12 +37,13 @@ def via_errors(tip: np.ndarray, segment: np.ndarray, t: np.ndarray, waypoints: n
     """
     turn, closest, times = [], [], []
     for j in range(1, len(waypoints)):
-        recs = np.nonzero(rec_segment == j - 1)[0]
+        e = j - 1 if ends is None else int(ends[j - 1])
+        recs = np.nonzero(rec_segment == e)[0]
         tk = float(t_rec[recs[-1]]) if recs.size else float(t[-1])
         i_turn = min(int(np.searchsorted(t, tk - 1e-9)), tip.shape[0] - 1)
         turn.append(float(np.linalg.norm(tip[i_turn] - waypoints[j])))
         times.append(float(t[i_turn]))
-        sel = np.nonzero((segment == j - 1) | (segment == j))[0]
+        sel = np.nonzero((segment >= e + around[0]) & (segment <= e + around[1]))[0]
         if sel.size == 0:
             closest.append(turn[-1])
             continue

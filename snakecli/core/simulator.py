@@ -56,6 +56,27 @@ def path_plane_normal(points: np.ndarray, *, rel_tol: float = 1e-9) -> np.ndarra
     return plane.normal
 
 
+def _is_calibration(plan: Plan) -> bool:
+    """Whether ``plan`` is a calibration trial (``snake calibrate plan``: method ``calibration``, one
+    move and one hold segment per pose)."""
+    wp = np.asarray(plan.waypoints)
+    return (plan.method == "calibration" and wp.ndim == 2
+            and int(np.max(plan.segment, initial=-1)) + 1 == 2 * (wp.shape[0] - 1))
+
+
+def _planned_tip_path(plan: Plan) -> tuple[np.ndarray, np.ndarray]:
+    """The planned tip path as a polyline (P, 3) mm, each run of equal points (a hold) kept once,
+    and the arc length (N,) mm of every plan sample along it."""
+    pos = np.asarray(plan.position, dtype=float)
+    step = np.linalg.norm(np.diff(pos, axis=0), axis=1)
+    moves = np.concatenate([[True], step > 1e-9])
+    arc = np.concatenate([[0.0], np.cumsum(np.where(moves[1:], step, 0.0))])
+    poly = pos[moves]
+    if poly.shape[0] < 2:  # nothing moves: a degenerate segment of one point
+        poly = np.vstack([poly[:1], poly[:1]])
+    return poly, arc
+
+
 #: The PVT records the plant's coarse equilibria are solved at are at least this far apart, s.
 PLANT_COARSE_SPACING = 0.05
 
@@ -147,13 +168,28 @@ def simulate(plan: Plan, robot: Robot, *, rate: float = 1e-3, quantise: bool = T
     wp = np.asarray(plan.waypoints, dtype=float)
     if wp.ndim != 2 or wp.shape[0] < 2:
         raise TrialFormatError("the plan has no desired path (metadata waypoints)")
-    normal = path_plane_normal(wp[1:] if plan.lead_in else wp)
-    polyline = desired_polyline(plan)
-    ce = contour_error(tip, polyline, normal)
-    cp = ce.closest
-    # via point j ≥ 1 is vertex j of the waypoints, vertex (P − S) + (j − 1) of the polyline
-    via_arc = cumulative_length(polyline)[polyline.shape[0] - (wp.shape[0] - 1):]
-    via_err, via_close, via_t = via_errors(tip, segment, t, wp, t_rec, np.asarray(plan.segment))
+    if _is_calibration(plan):
+        # a calibration trial (``snake calibrate plan``) moves in joint space from held pose to held
+        # pose: its desired path is the planned tip path itself (not the chords between the poses),
+        # and its via points are the poses at the end of their holds (segment 2k is the move to
+        # pose k, 2k + 1 its hold)
+        polyline, plan_arc = _planned_tip_path(plan)
+        normal = None
+        ce = contour_error(tip, polyline, normal)
+        cp = ce.closest
+        ends = 2 * np.arange(wp.shape[0] - 1) + 1
+        via_err, via_close, via_t = via_errors(tip, segment, t, wp, t_rec, np.asarray(plan.segment),
+                                               ends=ends, around=(-1, 0))
+        last = np.searchsorted(np.asarray(plan.segment), ends, side="right") - 1
+        via_arc = plan_arc[np.clip(last, 0, plan_arc.size - 1)]
+    else:
+        normal = path_plane_normal(wp[1:] if plan.lead_in else wp)
+        polyline = desired_polyline(plan)
+        ce = contour_error(tip, polyline, normal)
+        cp = ce.closest
+        # via point j ≥ 1 is vertex j of the waypoints, vertex (P − S) + (j − 1) of the polyline
+        via_arc = cumulative_length(polyline)[polyline.shape[0] - (wp.shape[0] - 1):]
+        via_err, via_close, via_t = via_errors(tip, segment, t, wp, t_rec, np.asarray(plan.segment))
     sim = Simulation(
         method=plan.method, rate=float(rate), t=t, motor_position=np.asarray(motor_pos),
         motor_velocity_rpm=motor_vel_rpm, motor_acceleration_deg_s2=motor_acc,

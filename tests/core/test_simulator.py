@@ -92,3 +92,31 @@ def test_thinned_simulation_is_the_full_one_at_its_rows(square_plan, robot, tmp_
         from snakecli.core.metrics import summarize_simulation
 
         summarize_simulation(thin, square_plan)
+
+
+# --- a calibration trial: joint-space moves between held poses --------------------------------
+def test_a_calibration_trial_is_judged_on_its_planned_tip_path_and_held_poses(robot):
+    """A calibration trial's tip moves in joint space, off the chords between its poses: the
+    rigid simulation must follow the planned tip path and reach every pose, by forward kinematics
+    of the poses themselves (not the waypoints the plan derived from them), at the end of its hold."""
+    from dataclasses import replace
+
+    from snakecli.core.calibration_plan import calibration_plan, choose_poses
+    from snakecli.core.kinematics import forward_kinematics
+    from snakecli.core.simulator import simulate
+
+    fast = replace(robot, limits=replace(robot.limits, v_max=50.0, a_max=25.0, j_max=50.0))
+    poses = choose_poses(fast, None, 5, 3).poses
+    plan, holds = calibration_plan(fast, poses, 0.5)
+    sim = simulate(plan, fast, rate=1e-3)
+    truth = forward_kinematics(poses, robot.geometry)[:, :3, 3]
+    assert sim.via_errors.shape == (5,)
+    for k, (a, b) in enumerate(holds):
+        i = int(np.searchsorted(sim.t, b - 1e-9))
+        assert np.linalg.norm(sim.tip[i] - truth[k]) < 1e-3
+        assert sim.via_times[k] == pytest.approx(b, abs=2e-3)  # the end of the hold
+    assert sim.via_errors.max() < 1e-3 and sim.via_closest.max() < 1e-3
+    # the chords between the poses are far from where a joint-space move goes; the planned path is not
+    chord = np.linalg.norm(np.diff(truth, axis=0), axis=1).max()
+    assert chord > 50
+    assert sim.contour_error.max() < 0.05
