@@ -214,10 +214,16 @@ def _continuation(pm: PlantModel, kn, rows: np.ndarray, delta, direction, t, rig
     prev_rigid = rigid_before
     for j, i in enumerate(rows):
         guess = theta if prev_rigid is None else theta + (rigid[j] - prev_rigid)
+        d_i = None if direction is None else direction[i:i + 1]
         try:
-            eq = _solve(pm, kn, delta[i:i + 1], guess[None], None if direction is None else direction[i:i + 1])
+            eq = _solve(pm, kn, delta[i:i + 1], guess[None], d_i)
         except EquilibriumError as exc:
-            raise EquilibriumError(f"{exc} at sample {i} (t = {t[i]:.3f} s)", sample=int(i)) from None
+            try:  # the first solve, from the rigid pose only: reach it from the motors' zero instead
+                if prev_rigid is not None:
+                    raise
+                eq = _from_zero(pm, kn, delta[i], d_i)
+            except EquilibriumError:
+                raise EquilibriumError(f"{exc} at sample {i} (t = {t[i]:.3f} s)", sample=int(i)) from None
         eqm.require_stable(eq, samples=np.array([i]), times=t[i:i + 1],
                            max_excursion=np.inf if prev_rigid is None else eqm.MAX_EXCURSION)
         theta = eq.theta[0]
@@ -225,6 +231,40 @@ def _continuation(pm: PlantModel, kn, rows: np.ndarray, delta, direction, t, rig
         iters += int(eq.iterations[0])
         out[j] = theta
     return out, iters
+
+
+#: the homotopy of :func:`_from_zero`: its first step (a fraction of the command) and the smallest
+#: it may halve to before the solve is given up
+HOMOTOPY_FIRST_STEP = 0.125
+HOMOTOPY_MIN_STEP = 1.0 / 1024
+
+
+def _from_zero(pm: PlantModel, kn, delta: np.ndarray, direction) -> eqm.Equilibrium:
+    """The equilibrium for the cable displacements ``delta`` (m,) reached as the rig reaches it,
+    from the motors' zero: the straight pose's equilibrium first (θ = 0 is where the cable model's
+    straight lengths hold), then the command scaled by λ from 0 to 1, each solve from the last,
+    the step halved where one does not converge. The first sample of a compensated plan commands
+    stretched lengths that the rigid inverse (Newton's usual start) may place far from where the
+    elastic plant settles.
+
+    Raises:
+        EquilibriumError: a step would have to be smaller than ``HOMOTOPY_MIN_STEP``.
+    """
+    theta = np.zeros((1, pm.dof))
+    lam, step = 0.0, HOMOTOPY_FIRST_STEP
+    eq = _solve(pm, kn, 0.0 * delta[None], theta, direction)
+    while lam < 1.0:
+        nxt = min(1.0, lam + step)
+        try:
+            eq = _solve(pm, kn, nxt * delta[None], eq.theta, direction)
+        except EquilibriumError:
+            step *= 0.5
+            if step < HOMOTOPY_MIN_STEP:
+                raise
+            continue
+        lam = nxt
+        step = min(2 * step, HOMOTOPY_FIRST_STEP)
+    return eq
 
 
 def _follow_branch(pm: PlantModel, kn, G: np.ndarray, thG: np.ndarray, rigidG: np.ndarray, delta, direction, t) -> int:

@@ -154,3 +154,38 @@ def test_backlash_is_a_play_of_the_given_width(robot):
     top = int(0.5 * t.size)
     # just after the turn the output stands still until the input has come back by the width
     assert play.theta[top + 5, 0] == pytest.approx(play.theta[top, 0])
+
+
+def test_a_first_sample_newton_cannot_reach_from_the_rigid_pose_is_reached_from_the_motors_zero(robot, monkeypatch):
+    """When Newton from the rigid inverse of sample 0 gives up (a compensated plan's stretched first
+    command on a plant unlike its model), the first equilibrium is reached from the motors' zero,
+    the command stepped up: the same equilibrium as the direct solve, by a second route (the direct
+    solve's failure is forced here; the homotopy's own solves are not touched)."""
+    from snakecli.core import plant_sim
+    from snakecli.errors import EquilibriumError
+
+    plant = gravity_plant(12, k=150.0, pretension=45.0)
+    t, th, thd = _joint_path(seconds=0.6, amp=0.2)
+    th = th + 0.1  # the first pose already bent: a first command far from the motors' zero
+    delta, rate = _commands(robot, th, thd)
+    coarse = np.arange(0, t.size, 100)
+    direct = plant_motion(robot, plant, t, delta, rate, coarse=coarse)
+
+    real = plant_sim._solve
+    calls = {"n": 0}
+
+    def first_fails(pm, kn, d, theta0, direction=None):
+        calls["n"] += 1
+        if calls["n"] == 1:
+            raise EquilibriumError("the plant's equilibrium did not converge in 60 Newton iterations", sample=0)
+        return real(pm, kn, d, theta0, direction)
+
+    monkeypatch.setattr(plant_sim, "_solve", first_fails)
+    via_zero = plant_motion(robot, plant, t, delta, rate, coarse=coarse)
+    assert calls["n"] > 2  # the homotopy ran
+    np.testing.assert_allclose(via_zero.theta, direct.theta, atol=1e-9)
+    np.testing.assert_allclose(via_zero.tension, direct.tension, atol=1e-5)
+    # and at sample 0 the forces balance (the plant's own statics, not the solver's residual)
+    pm = PlantModel.of(robot, plant)
+    st = statics(pm, via_zero.theta[:1], delta[:1])
+    assert np.abs(st.force).max() < 1e-6 * np.abs(st.tension).max() * 100
