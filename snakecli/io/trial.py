@@ -132,13 +132,14 @@ def write_plan(plan: Plan, profile: Profile, path_text: str, path_name: str, out
         def child_topics(cw: TrialWriter) -> None:  # a child process's share, when there is one
             for sl in blocks:
                 _write_block(cw, plan, sl, ("/plan/cables",), check=False)
+            if tf_idx is not None:
+                _write_tf(cw, plan, profile.robot.geometry, tf_idx)
 
-        # the cables (about half of the encoding) by a child process, the rest here
-        w.fork(("/plan/cables",), child_topics, worth=plan.samples >= FORK_MIN_SAMPLES)
+        # the cables and /tf (about half of the encoding) by a child process, the rest here
+        w.fork(("/plan/cables", "/tf") if tf else ("/plan/cables",), child_topics,
+               worth=plan.samples >= FORK_MIN_SAMPLES)
         for sl in blocks:
             _write_block(w, plan, sl, ("/plan/task", "/plan/joints", "/plan/motors"))
-        if tf_idx is not None:
-            _write_tf(w, plan, profile.robot.geometry, tf_idx)
     return out
 
 
