@@ -64,6 +64,16 @@ NOT_FUZZED = {
 SLOW = {"stream", "plan-correct", "calibrate plan"}
 
 
+def _numeric(p) -> bool:
+    """Whether the click parameter ``p`` takes an int or a float (typer ≥ 0.29 keeps the annotation,
+    earlier ones only the click type)."""
+    td = getattr(p, "type_descriptor", None)
+    if td is not None:
+        ann = td.annotation
+        return bool((set(typing.get_args(ann)) or {ann}) & {int, float})
+    return type(p.type).__name__ in {"IntParamType", "FloatParamType", "IntRange", "FloatRange"}
+
+
 def numeric_options() -> set[tuple[str, str]]:
     """(command, option) of every int or float option of the CLI."""
     from snakecli.cli.app import app
@@ -74,9 +84,7 @@ def numeric_options() -> set[tuple[str, str]]:
         for name, sub in getattr(cmd, "commands", {}).items():
             walk(sub, path + [name])
         for p in getattr(cmd, "params", ()) if not hasattr(cmd, "commands") else ():
-            ann = p.type_descriptor.annotation
-            args = set(typing.get_args(ann)) or {ann}
-            if args & {int, float} and p.opts[0].startswith("-"):
+            if _numeric(p) and p.opts[0].startswith("-"):
                 found.add((" ".join(path), max(p.opts, key=len)))
 
     walk(typer.main.get_command(app), [])
