@@ -137,8 +137,6 @@ def _correction_frame(prof, frame: Path | None, register: bool):
 
 def _run(method: "Method", robot, spec, tolerance, *, quiet: bool, lead_in: str = "curved", velocity: str = "euler",
          plant=None, correction=None, bounds=None):
-    from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
-
     from snakecli.cli.common import err_console
 
     def plan_with(progress_cb):
@@ -154,6 +152,8 @@ def _run(method: "Method", robot, spec, tolerance, *, quiet: bool, lead_in: str 
 
     if quiet or not err_console.is_terminal:  # a bar only where a person watches
         return plan_with(None)
+    from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
+
     with Progress(TextColumn("planning"), BarColumn(), TextColumn("{task.completed}/{task.total} samples"),
                   TimeRemainingColumn(), console=err_console, transient=True) as bar:
         task = bar.add_task("plan", total=None)

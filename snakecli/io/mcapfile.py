@@ -30,7 +30,6 @@ from pathlib import Path
 from typing import Any, Mapping, Sequence
 
 import orjson
-from mcap.reader import make_reader
 
 from snakecli import __version__
 from snakecli.errors import InputError, TrialFormatError
@@ -430,6 +429,8 @@ def open_mcap(path: str | os.PathLike, *, kind: str | tuple[str, ...] | None = N
                 mcapscan.messages(fh, found, chunks, None if wanted is None else set(wanted), take)
             except (mcapscan.Unsupported, struct.error, UnicodeDecodeError, IndexError):
                 msgs.clear(), times.clear(), cols.clear()
+                from mcap.reader import make_reader  # the library's reader: only where ours does not read
+
                 fh.seek(0)
                 reader = make_reader(fh, validate_crcs=True)
                 header = reader.get_header()

@@ -12,6 +12,7 @@ import orjson
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
+import mcap.reader
 from mcap.reader import make_reader
 from mcap.writer import CompressionType, Writer
 
@@ -35,7 +36,7 @@ def library_view(path):
 
 def assert_same(path, *, fast=True, monkeypatch=None):
     if fast:  # the library's reader must not be needed
-        monkeypatch.setattr(mcapfile, "make_reader", lambda *a, **k: pytest.fail("fell back to the library"))
+        monkeypatch.setattr(mcap.reader, "make_reader", lambda *a, **k: pytest.fail("fell back to the library"))
     f = open_mcap(path)
     meta, att, per = library_view(path)
     assert f.metadata == meta and f.attachments == att
@@ -89,7 +90,7 @@ def test_the_library_writers_layout_reads_the_same(tmp_path, compression, monkey
 def test_fields_and_topics_keep_only_what_is_asked(tmp_path, monkeypatch):
     p = tmp_path / "x.mcap"
     _trial(p, [(50, 3), (20, 2)], 4096)
-    monkeypatch.setattr(mcapfile, "make_reader", lambda *a, **k: pytest.fail("fell back to the library"))
+    monkeypatch.setattr(mcap.reader, "make_reader", lambda *a, **k: pytest.fail("fell back to the library"))
     f = open_mcap(p, fields={"/t0": ("t", "last")})
     assert set(f.columns) == {"/t0"} and not f.messages
     assert f.columns["/t0"]["t"] == list(range(50)) + [-1]
