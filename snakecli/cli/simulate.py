@@ -204,6 +204,11 @@ def run(trials: list[Path], *, rate_ms: int, sections: tuple[int, ...], quiet: b
             from snakecli.cli.common import err_console
 
             what = f" through the plant {plant.name}" if pl is not None else ""
+            if pl is not None and pl.elastic:
+                from snakecli.core import kernels
+
+                if kernels.cached("plant", "newton") is False:  # a fresh cache: say why the first run waits
+                    what += " (first compiling the plant's kernels: once per installation, ≈ 30 s)"
             with err_console.status(f"simulating {t.name}{what} ({lp.plan.method}, {lp.plan.duration:.1f} s at {rate_ms} ms)"):
                 sim = simulate(lp.plan, lp.profile.robot, rate=rate_ms / 1000.0, plant=pl, keep_every=keep_every)
         runs.append((t, lp, sim))

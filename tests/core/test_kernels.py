@@ -241,11 +241,14 @@ def test_the_cache_lives_outside_the_package_and_is_used_again(tmp_path):
     the machine code from it instead of compiling."""
     code = """
         from snakecli.core import kernels
+        before = kernels.cached("chain", "fk_jac")
         fn = kernels.compiled("chain", "fk_jac")
-        print(kernels.status()["cache_dir"], sum(fn.stats.cache_hits.values()), sum(fn.stats.cache_misses.values()))
+        print(kernels.status()["cache_dir"], sum(fn.stats.cache_hits.values()), sum(fn.stats.cache_misses.values()),
+              before, kernels.cached("chain", "fk_jac"), kernels.cached("plant", "newton"))
     """
     env = {"XDG_CACHE_HOME": str(tmp_path), "NUMBA_CACHE_DIR": ""}
     first = run(code, env).split()
-    assert first[0] == str(tmp_path / "snakecli" / "numba") and first[1:] == ["0", "1"]
+    # (kernels.cached: whether a caller may expect the cache to serve it; the plant's not compiled here)
+    assert first[0] == str(tmp_path / "snakecli" / "numba") and first[1:] == ["0", "1", "False", "True", "False"]
     assert any((tmp_path / "snakecli" / "numba").rglob("*.nbi"))
-    assert run(code, env).split()[1:] == ["1", "0"]
+    assert run(code, env).split()[1:] == ["1", "0", "True", "True", "False"]

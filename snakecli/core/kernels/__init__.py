@@ -160,6 +160,18 @@ def worth(numpy_seconds_saved: float) -> bool:
     return numpy_seconds_saved > STARTUP_S
 
 
+def cached(module: str, name: str) -> bool | None:
+    """Whether numba's cache seems to hold ``module.name`` already (its index file is there; best
+    effort: a stale one, after the source changed, still counts), so that a caller can say a long
+    first compilation is coming. None where the kernels are off."""
+    if _numba() is None or _state["cache_dir"] is None:
+        return None
+    try:
+        return any(Path(_state["cache_dir"]).glob(f"*/{module}.{name}-*.nbi"))
+    except OSError:
+        return False
+
+
 def status() -> dict[str, Any]:
     """Whether the kernels are on, why not, and where their cache is (for reports and benchmarks)."""
     numba = _numba()
