@@ -129,7 +129,7 @@ def main(argv: list[str] | None = None) -> int:
         if "evaluate" in only:
             recs = recordings(d, sim, 96)
             one = in_turn(SNAKE + ["evaluate", str(recs[0]), "--trial", str(trial), "--json"], args.runs)
-            many = in_turn(SNAKE + ["evaluate", *map(str, recs), "--trial", str(trial), "--json"], max(1, args.runs // 2))
+            many = in_turn(SNAKE + ["evaluate", *map(str, recs), "--trial", str(trial), "--json"], args.runs)
             show("eval 1", "-", one)
             show("eval 96", "-", many)
             print(f"{'':9s} per recording beyond the first: wall {(many['wall'] - one['wall']) / 95 * 1000:.1f} ms, "
