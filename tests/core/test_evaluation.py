@@ -188,6 +188,45 @@ def test_rotated_and_mirrored_copies_fit_the_shape_but_not_the_timing():
     assert timing_rms(alt.apply(sim.position[sel]), sim.t[sel], REF) > 20
 
 
+def test_a_square_maps_onto_itself_only_under_its_own_symmetries():
+    from snakecli.core.evaluation.polyline import PreparedPolyline
+    from snakecli.core.evaluation.registration import maps_onto_itself, symmetry_frame
+    from snakecli.core.evaluation.rigid import rotation_about
+
+    sq = PreparedPolyline(REF.waypoints)
+    plane = REF.path_plane()
+    centre, axis = symmetry_frame(REF.waypoints, plane)
+    np.testing.assert_allclose(centre, REF.waypoints[:4].mean(axis=0), atol=1e-9)  # the square's centre
+    for k in range(1, 4):
+        assert maps_onto_itself(sq, rotation_about(plane.normal, k * np.pi / 2, centre))
+        assert not maps_onto_itself(sq, rotation_about(plane.normal, k * np.pi / 2, centre + [0.01, 0, 0]))
+    assert maps_onto_itself(sq, rotation_about(axis, np.pi, centre))  # a mirror line of the square
+    assert not maps_onto_itself(sq, rotation_about(plane.normal, np.pi / 4, centre))
+    rect = REF.waypoints * np.array([1.5, 1.0, 1.0])
+    c_rect, _ = symmetry_frame(rect, plane)
+    assert not maps_onto_itself(PreparedPolyline(rect), rotation_about(plane.normal, np.pi / 2, c_rect))
+    assert maps_onto_itself(PreparedPolyline(rect), rotation_about(plane.normal, np.pi, c_rect))
+
+
+@pytest.mark.parametrize("seed", [5, 6])
+def test_copies_by_the_paths_own_symmetries_are_what_refining_them_gives(seed, monkeypatch):
+    """The copies a symmetry of the path maps the solution to are not refined again: refining them
+    (forced here) gives the same registration, candidates and figures."""
+    from snakecli.core.evaluation import registration as reg_mod
+
+    sim = simulate_tracker(REF.t, REF.position, seed=seed, model=TEN_UM)
+    skipped = register(sim.t, sim.position, REF)
+    monkeypatch.setattr(reg_mod, "maps_onto_itself", lambda path, sym, tol_mm=1e-6: False)
+    refined = register(sim.t, sim.position, REF)
+    assert [c.label for c in skipped.candidates] == [c.label for c in refined.candidates]
+    for a, b in zip(skipped.candidates, refined.candidates):
+        assert a.contour_rms_mm == pytest.approx(b.contour_rms_mm, abs=1e-6)
+        assert a.timing_rms_mm == pytest.approx(b.timing_rms_mm, abs=1e-3)
+    a, b = skipped.robot_from_tracker, refined.robot_from_tracker
+    assert np.abs(a.rotation - b.rotation).max() < 1e-9 and np.abs(a.translation - b.translation).max() < 1e-6
+    assert skipped.time_offset_s == pytest.approx(refined.time_offset_s, abs=1e-9)
+
+
 def test_a_mirrored_recording_is_not_a_good_fit():
     sim = simulate_tracker(REF.t, REF.position, seed=4, model=TEN_UM)
     mirrored = sim.position * np.array([-1.0, 1.0, 1.0])

@@ -10,7 +10,9 @@ The recipe (README, "Tracker", "Registration"):
 4. refine over SE(3) with ``scipy.optimize.least_squares``: residual = point-to-polyline distance,
    ``soft_l1`` loss;
 5. symmetry: the path may look the same under 90° turns about its normal and under flips (a square
-   does). Each such copy of the solution is refined too and the one that agrees best with the
+   does; the turns are about the path's centroid by arc length, the flips about its first side's
+   direction). Each such copy of the solution is refined too — unless the copy's motion maps the
+   path onto itself, which makes the copy a minimum already — and the one that agrees best with the
    trial's timing (RMS of ‖q(t) − r(t)‖ against the whole planned trajectory, lead-in included,
    which also tells the side of the plane the robot came from) is kept; the shape alone never
    decides.
@@ -332,6 +334,39 @@ def refine_time_offset(q: np.ndarray, t_rec: np.ndarray, reference: Reference, o
     return float(res.x) if res.fun <= timing_rms(q, t_rec - offset, reference) else float(offset)
 
 
+def symmetry_frame(waypoints: np.ndarray, plane) -> tuple[np.ndarray, np.ndarray]:
+    """The centre and the in-plane flip axis the symmetric copies turn about: the polyline's
+    centroid by arc length (a closed square's centre exactly) and its first segment's direction in
+    the plane (a mirror axis of a square through that centre); the plane's first axis where the
+    first segment is normal to the plane."""
+    V = np.asarray(waypoints, dtype=float)
+    seg = np.linalg.norm(np.diff(V, axis=0), axis=1)
+    centre = ((V[:-1] + V[1:]) / 2 * seg[:, None]).sum(axis=0) / seg.sum() if seg.sum() > 0 else plane.centroid
+    side = V[1] - V[0] if V.shape[0] > 1 else plane.axes[0]
+    side = side - np.dot(side, plane.normal) * plane.normal
+    n = np.linalg.norm(side)
+    return centre, (side / n if n > 1e-9 else plane.axes[0])
+
+
+#: the fractions of each segment at which :func:`maps_onto_itself` compares a polyline with its image
+_ON_PATH_FRACTIONS = np.linspace(0.0, 1.0, 7)
+
+
+def maps_onto_itself(path: PreparedPolyline, sym: Rigid, tol_mm: float = 1e-6) -> bool:
+    """Whether the rigid motion ``sym`` maps the polyline onto itself as a set of points (each
+    segment's image lies on the polyline and each segment on the image, checked at 7 points a
+    segment to ``tol_mm``)."""
+    V = path.vertices
+    if V.shape[0] < 2:
+        return True
+    W = sym.apply(V)
+    f = _ON_PATH_FRACTIONS[:, None, None]
+    on_image = (W[:-1] + f * (W[1:] - W[:-1])).reshape(-1, 3)
+    on_path = (V[:-1] + f * (V[1:] - V[:-1])).reshape(-1, 3)
+    return (float(path.closest(on_image).distance.max()) <= tol_mm
+            and float(point_to_polyline(on_path, W).distance.max()) <= tol_mm)
+
+
 def register(t_rec: np.ndarray, p_rec: np.ndarray, reference: Reference, *, time_offset_s: float = 0.0,
              step_s: float = 1.0, loss: str = "soft_l1", f_scale_mm: float = 0.5, turns: int = 4,
              flips: bool = True, max_nfev: int = 200, time_window_s: float = 0.5) -> Registration:
@@ -363,17 +398,17 @@ def register(t_rec: np.ndarray, p_rec: np.ndarray, reference: Reference, *, time
     start = initial_guess(p, ts, reference, step_s=step_s)
     base = refine(p, reference.waypoints, start, loss=loss, f_scale_mm=f_scale_mm, max_nfev=max_nfev)
     plane = reference.path_plane()
-    centre = plane.centroid
-    copies: list[tuple[str, Rigid]] = []
+    centre, flip_axis = symmetry_frame(reference.waypoints, plane)
+    copies: list[tuple[str, Rigid, Rigid]] = []  # (label, the symmetry, the copy of the solution)
     for flip in ((False, True) if flips else (False,)):
         for k in range(max(turns, 1)):
             if not flip and k == 0:
                 continue
             sym = rotation_about(plane.normal, 2 * np.pi * k / max(turns, 1), centre)
             if flip:
-                sym = sym.compose(rotation_about(plane.axes[0], np.pi, centre))
+                sym = sym.compose(rotation_about(flip_axis, np.pi, centre))
             label = ("flip + " if flip else "") + f"turn {360 * k // max(turns, 1)}°"
-            copies.append((label, sym.compose(base)))
+            copies.append((label, sym, sym.compose(base)))
     candidates = []
     path = PreparedPolyline(reference.waypoints)
     r_w = reference.position_at(tw)  # the planned points the timing of every candidate is judged against
@@ -384,9 +419,12 @@ def register(t_rec: np.ndarray, p_rec: np.ndarray, reference: Reference, *, time
         return Candidate(label, contour, float(np.sqrt(np.mean(np.sum(d * d, axis=1)))), tr)
 
     candidates.append(judged("found", base))
-    for label, tr in copies:
-        candidates.append(judged(label, refine(p, reference.waypoints, tr, loss=loss, f_scale_mm=f_scale_mm,
-                                               max_nfev=max_nfev)))
+    for label, sym, tr in copies:
+        # the copy by a symmetry of the path itself is a minimum already: the image of a minimum of
+        # the distances to the path is a minimum of the distances to the path's image, the path
+        if not maps_onto_itself(path, sym):
+            tr = refine(p, reference.waypoints, tr, loss=loss, f_scale_mm=f_scale_mm, max_nfev=max_nfev)
+        candidates.append(judged(label, tr))
     candidates.sort(key=lambda c: c.timing_rms_mm)
     chosen = candidates[0].transform
     q_all = chosen.apply(p_rec)
