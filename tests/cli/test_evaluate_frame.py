@@ -20,15 +20,7 @@ from snakecli.cli.app import main
 from snakecli.core.evaluation.rigid import Rigid
 from snakecli.io.mcapfile import open_mcap
 from snakecli.io.profile import load_profile
-from tests.cli.test_plan_plant import FAST, PLANT, SQ20
-
-
-def _json(capsys, args: list[str]) -> dict:
-    capsys.readouterr()
-    code = main(args)
-    out = capsys.readouterr()
-    assert code == 0, out.err
-    return json.loads(out.out)
+from tests.cli.test_plan_plant import FAST, PLANT, SQ20, _json
 
 
 def _true_frame(recording) -> Rigid:
